@@ -221,7 +221,8 @@ def test_bad_format_names_the_field() -> None:
 
 def test_overlapping_pair_both_decoded() -> None:
     # B's preamble starts 3 us before A ends and is 6 dB stronger: A's last bits are
-    # erasures under B's pulses, B's preamble sits on A's tail. Both come out, in order.
+    # garbled by B's pulses (read from their clean chips), B's preamble sits on A's tail.
+    # Both come out, in order.
     rng = np.random.default_rng(19)
     rate = 2.4e6
     sp = rate / 1e6
@@ -236,7 +237,7 @@ def test_overlapping_pair_both_decoded() -> None:
     raw = to_bytes(iq, "cu8")
     got = _decode(raw, rate)
     assert [f.data for f in got] == [a, b]
-    assert got[0].corrected_bits >= 1 and got[1].corrected_bits == 0
+    assert got[1].corrected_bits == 0
 
 
 @settings(max_examples=40, deadline=None)

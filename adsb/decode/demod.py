@@ -17,6 +17,9 @@ How it works (our own design; the ideas are those of dump1090-fa's demod_2400 an
   the recent-ICAO table knows. The best-scoring phase wins.
 * A decoded frame's span is skipped, less its last 8 us, where a following frame's
   preamble may start.
+* Overlap: when a frame B is decoded, a frame A that ends under B's preamble is looked
+  for with B's pulses known (_recover_under): A's chips under B's pulses are ignored and
+  such bits are read from their clean chip, so A survives a stronger B.
 """
 
 from __future__ import annotations
@@ -90,6 +93,20 @@ def _cum(c, m, x):
     # Running integral of m up to x; chip edges are shared, so each is evaluated once.
     i = int(x)
     return c[i] + (x - i) * m[i]
+
+
+@njit(cache=True, inline="always")
+def _preamble(c, m, t0, sp):
+    # (weakest pulse, mean pulse, mean quiet part) of a preamble at t0, per sample.
+    half = 0.5 * sp
+    pa = _integ(c, m, t0, t0 + half)
+    pb = _integ(c, m, t0 + sp, t0 + sp + half)
+    pc = _integ(c, m, t0 + 3.5 * sp, t0 + 4.0 * sp)
+    pd = _integ(c, m, t0 + 4.5 * sp, t0 + 5.0 * sp)
+    g = (_integ(c, m, t0 + half, t0 + sp) + _integ(c, m, t0 + 1.5 * sp, t0 + 3.5 * sp)
+         + _integ(c, m, t0 + 4.0 * sp, t0 + 4.5 * sp)
+         + _integ(c, m, t0 + 5.0 * sp, t0 + 8.0 * sp)) / (6.0 * sp)
+    return min(min(pa, pb), min(pc, pd)) / half, (pa + pb + pc + pd) / (4.0 * half), g
 
 
 @njit(cache=True)
@@ -446,15 +463,202 @@ def _slice_aligned(m, i0, work, conf):
 
 
 @njit(cache=True)
+def _data_level(c, m, a, sp, nb):
+    # Mean pulse level over nb data bits from a: the lit chip of each bit, per sample.
+    half = 0.5 * sp
+    tot = 0.0
+    for j in range(nb):
+        x = a + j * sp
+        tot += max(_integ(c, m, x, x + half), _integ(c, m, x + half, x + sp))
+    return tot / (nb * half)
+
+
+@njit(cache=True)
+def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, msg, conf, kind):
+    """Slice frame A (start t0a) whose tail lies under frame B's preamble (start t0b).
+
+    A chip of A that one of B's four pulses covers enough to outweigh half of A's pulse
+    is dirty. A bit with one dirty chip is read from its clean chip alone, as a level
+    against the midpoint of A's pulse level and the noise; a bit with both chips dirty is
+    an erasure. kind[j]: 0 clean, 1 read from one chip, 2 erased; conf[j] the margin.
+    """
+    half = 0.5 * sp
+    mg = 0.2 * sp  # B's band-limited edges reach ~0.2 us past its nominal pulse
+    thr = 0.5 * (lev_a + nl) * half
+    lim = 0.3 * lev_a * half
+    a = t0a + PREAMBLE_US * sp
+    for k in range(14):
+        msg[k] = 0
+    for j in range(nbits):
+        x = a + j * sp
+        lo = _integ(c, m, x, x + half)
+        hi = _integ(c, m, x + half, x + sp)
+        d_lo = 0.0
+        d_hi = 0.0
+        for p in range(4):
+            p0 = t0b + PULSES_US[p] * sp - mg
+            p1 = t0b + PULSES_US[p] * sp + half + mg
+            d_lo += max(0.0, min(p1, x + half) - max(p0, x))
+            d_hi += max(0.0, min(p1, x + sp) - max(p0, x + half))
+        dl = d_lo * lev_b > lim
+        dh = d_hi * lev_b > lim
+        if dl and dh:
+            b = 1 if lo > hi else 0
+            kind[j] = 2
+            conf[j] = 0.0
+        elif dl:
+            b = 0 if hi > thr else 1
+            kind[j] = 1
+            conf[j] = abs(hi - thr)
+        elif dh:
+            b = 1 if lo > thr else 0
+            kind[j] = 1
+            conf[j] = abs(lo - thr)
+        else:
+            b = 1 if lo > hi else 0
+            kind[j] = 0
+            conf[j] = abs(lo - hi)
+        if b:
+            msg[j >> 3] |= np.uint8(0x80 >> (j & 7))
+
+
+TAIL_FLIP_BITS = 8  # bits a tail recovery may flip among: all erasures, then least certain
+
+
+@njit(cache=True)
+def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_table,
+                   ebit112, ebit56, keys, times, t0_s, rate_hz, ttl, out, info):
+    """Find a frame A that ends under the preamble of frame B (start t0b), which the scan
+    could not read because B's pulses garble A's last bits; returns its score.
+
+    A's start is searched where its end falls in B's preamble; A's own preamble is clear
+    of B. The best-correlated starts are sliced with _tail_slice, and if the CRC fails,
+    every set of flips among the erasures and least certain bits is tried: exactly one
+    set may give a clean CRC, and then the address must have been heard recently.
+    info receives (start, bits flipped, level).
+    """
+    msg = np.zeros(14, np.uint8)
+    conf = np.zeros(112, np.float64)
+    kind = np.zeros(112, np.int64)
+    cand = np.zeros(TAIL_FLIP_BITS, np.int64)
+    best_t = np.full(4, -1.0)
+    best_c = np.full(4, -1e300)
+    best_l = np.zeros(4)
+    best_n = np.zeros(4, np.int64)
+    for nb in (112, 56):
+        lo_t = t0b - (PREAMBLE_US + nb) * sp
+        steps = int(PREAMBLE_US * sp * 4.0)  # quarter-sample steps: A ends in B's preamble
+        for i in range(steps + 1):
+            t0 = lo_t + 0.25 * i
+            if t0 < 1.0:
+                continue
+            pmin, pmean, g = _preamble(c, m, t0, sp)
+            if not (pmin > pulse_to_gap * g and pmean > pulse_to_noise * nl):
+                continue
+            cr = pmean - g
+            k = 3
+            if cr <= best_c[k]:
+                continue
+            while k > 0 and best_c[k - 1] < cr:
+                best_c[k] = best_c[k - 1]
+                best_t[k] = best_t[k - 1]
+                best_l[k] = best_l[k - 1]
+                best_n[k] = best_n[k - 1]
+                k -= 1
+            best_c[k] = cr
+            best_t[k] = t0
+            best_l[k] = pmean
+            best_n[k] = nb
+    for q in range(4):
+        if best_t[q] < 0.0:
+            break
+        t0 = best_t[q]
+        nbits = best_n[q]
+        _tail_slice(c, m, t0, nbits, best_l[q], nl, t0b, lev_b, sp, msg, conf, kind)
+        df = msg[0] >> 3
+        if not _valid_df(df) or (df >= 16) != (nbits == 112):
+            continue
+        nby = nbits // 8
+        syn = _crc_syndrome(msg, nby, crc_table)
+        t_s = t0_s + t0 / rate_hz
+        ap = not (df == 11 or df == 17 or df == 18)
+        if syn == 0 and not ap:
+            out[:] = msg
+            info[0] = t0
+            info[1] = 0.0
+            info[2] = best_l[q]
+            return S_CLEAN if df != 11 else S_CLEAN11
+        # Flip candidates: erasures first, then by margin; never the DF bits.
+        nc = 0
+        for want in (2, 1, 0):
+            while nc < TAIL_FLIP_BITS:
+                jb = -1
+                vb = 1e300
+                for j in range(5, nbits):
+                    if kind[j] != want:
+                        continue
+                    used = False
+                    for u in range(nc):
+                        if cand[u] == j:
+                            used = True
+                    if not used and conf[j] < vb:
+                        vb = conf[j]
+                        jb = j
+                if jb < 0:
+                    break
+                cand[nc] = jb
+                nc += 1
+        hits = 0
+        hit = 0
+        for mask in range(0 if ap else 1, 1 << nc):
+            x = syn
+            for u in range(nc):
+                if (mask >> u) & 1:
+                    x ^= ebit112[cand[u]] if nbits == 112 else ebit56[cand[u]]
+            if ap:
+                # Address/parity: only the erasures may flip; the address must be known.
+                bad = False
+                for u in range(nc):
+                    if (mask >> u) & 1 and kind[cand[u]] != 2:
+                        bad = True
+                if not bad and _icao_known(keys, times, x, t_s, ttl):
+                    hits += 1
+                    hit = mask
+            elif x == 0:
+                hits += 1
+                hit = mask
+        if hits != 1:
+            continue
+        nfix = 0
+        for u in range(nc):
+            if (hit >> u) & 1:
+                j = cand[u]
+                msg[j >> 3] ^= np.uint8(0x80 >> (j & 7))
+                nfix += 1
+        if not ap:
+            aa = (int(msg[1]) << 16) | (int(msg[2]) << 8) | int(msg[3])
+            if not _icao_known(keys, times, aa, t_s, ttl):
+                continue
+        out[:] = msg
+        info[0] = t0
+        info[1] = float(nfix)
+        info[2] = best_l[q]
+        return S_AP if ap else S_SOFT
+    return S_NONE
+
+
+@njit(cache=True)
 def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                syn1_112, pos1_112, syn1_56, pos1_56, syn2, pos2, use2,
                crc_table, keys, times, ttl, ebit112, ebit56,
-               out_msg, out_pos, out_rssi, out_fix, stats):
+               out_msg, out_pos, out_rssi, out_fix, stats, carry):
     """Find frames whose preamble starts in m[start:stop]; return (count, next_start).
 
     m must extend past `stop` by one long frame. noise holds per-NOISE_BLOCK noise means.
     keys/times are the recent-ICAO table, updated in place. stats (int64[4]) accumulates
     preambles, accepted, repaired and stage-1 hits. Frame starts go to out_pos (samples of m).
+    carry (float64[2]) is the end (samples of m) and score of the last frame output, in
+    from the previous call and out for the next.
     """
     stage1_k = params[0]
     stage1_sum = params[5]
@@ -506,15 +710,12 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
     order2 = np.empty(MAX_PHASES, np.int64)
     merged = np.empty(2 * MAX_PHASES, np.int64)
     dcorr = np.zeros(MAX_PHASES, np.float64)
-    # The last candidate that failed (its best-correlated phase's bits): if a frame is then
-    # found starting on its tail, the bits under that frame's preamble pulses are erasures.
-    pend_ok = False
-    pend_t0 = 0.0
-    pend_corr = 0.0
-    pend_nbits = 0
-    pend_msg = np.zeros(14, np.uint8)
-    cand_msg = np.zeros(14, np.uint8)
-    era = np.zeros(16, np.int64)
+    rec_msg = np.zeros(14, np.uint8)
+    rec_info = np.zeros(3, np.float64)
+    # The last frame output: a frame under this one's preamble may be it, read wrong.
+    last_idx = -1
+    last_end = carry[0]
+    last_score = int(carry[1])
     s = start
     busy_end = -1.0  # end of the last decoded frame (samples of m)
     last = min(stop, n - int(long_len) - 3)
@@ -544,19 +745,11 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             corr[ph] = -1e30
             if t0 < 0.0:
                 continue
-            pa = _integ(c, m, t0, t0 + half)
-            pb = _integ(c, m, t0 + sp, t0 + sp + half)
-            pc = _integ(c, m, t0 + 3.5 * sp, t0 + 4.0 * sp)
-            pd = _integ(c, m, t0 + 4.5 * sp, t0 + 5.0 * sp)
-            g = (_integ(c, m, t0 + half, t0 + sp) + _integ(c, m, t0 + 1.5 * sp, t0 + 3.5 * sp)
-                 + _integ(c, m, t0 + 4.0 * sp, t0 + 4.5 * sp)
-                 + _integ(c, m, t0 + 5.0 * sp, t0 + 8.0 * sp)) / (6.0 * sp)
+            pmin, pmean, g = _preamble(c, m, t0, sp)
             if t0 < busy_end:
                 # This preamble lies on the tail of the frame just decoded, whose pulses
                 # fill its quiet parts: judge it against the noise instead (CRC decides).
                 g = nl
-            pmin = min(min(pa, pb), min(pc, pd)) / half
-            pmean = (pa + pb + pc + pd) / (4.0 * half)
             corr[ph] = pmean - g
             plev[ph] = pmean
             if t0 < busy_end and rank_data:
@@ -601,9 +794,6 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         best_fix = 0
         best_t0 = 0.0
         tried = 0
-        cand_nbits = 0
-        cand_t0 = 0.0
-        cand_corr = 0.0
         for oi in range(n_phases):
             ph = order[oi]
             if not okph[ph]:
@@ -640,11 +830,6 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             if nbits == 0:
                 continue
             t_s = t0_s + (t0 / rate_hz)
-            if cand_nbits == 0:
-                cand_msg[:] = msg
-                cand_nbits = nbits
-                cand_t0 = t0
-                cand_corr = corr[ph]
             for j in range(nbits):
                 bits[j] = 1 if chip_lo[j] > chip_hi[j] else 0
             work[:] = msg
@@ -740,74 +925,49 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                         best[:] = work
                         break
         if best_score == S_NONE:
-            # Keep the best-correlated failed frame until past its end.
-            if cand_nbits > 0 and (
-                    not pend_ok or cand_t0 > pend_t0 + (PREAMBLE_US + pend_nbits) * sp
-                    or cand_corr > pend_corr):
-                pend_ok = True
-                pend_msg[:] = cand_msg
-                pend_nbits = cand_nbits
-                pend_t0 = cand_t0
-                pend_corr = cand_corr
             # The phases tried span 3 samples: on a frame's tail, where nearly every sample
             # is a hit, the next-but-one start still overlaps them.
             s += 2 if (on_tail or step2) else 1
             continue
         df = best[0] >> 3
         nbits = 112 if df >= 16 else 56
-        # A failed frame whose tail this frame's preamble covers: retry it with the bits
-        # under the four preamble pulses as erasures (every combination, CRC must be clean).
-        pend_end = pend_t0 + (PREAMBLE_US + pend_nbits) * sp
-        if (pend_ok and pend_t0 + PREAMBLE_US * sp < best_t0 < pend_end
-                and pend_end <= best_t0 + PREAMBLE_US * sp + half and nout < maxout):
-            ne = 0
-            for pi in range(4):
-                # The pulse and its spill, a quarter microsecond each side.
-                x0 = best_t0 + PULSES_US[pi] * sp
-                j0 = int((x0 - 0.5 * half - pend_t0) / sp - PREAMBLE_US)
-                j1 = int((x0 + 1.5 * half - pend_t0) / sp - PREAMBLE_US)
-                for j in range(max(j0, 5), min(j1, pend_nbits - 1) + 1):
-                    if ne < 12 and (ne == 0 or era[ne - 1] < j):
-                        era[ne] = j
-                        ne += 1
-            pdf = pend_msg[0] >> 3
-            nby = 14 if pend_nbits == 112 else 7
-            syn0 = _crc_syndrome(pend_msg, nby, crc_table)
-            hits = 0
-            hit_mask = 0
-            for mask in range(1, 1 << ne):
-                x = syn0
-                for k in range(ne):
-                    if (mask >> k) & 1:
-                        x ^= ebit112[era[k]] if pend_nbits == 112 else ebit56[era[k]]
-                ok = False
-                if pdf == 17 or pdf == 18 or pdf == 11:
-                    ok = x == 0
-                elif pdf == 0 or pdf == 4 or pdf == 5 or pdf == 16 or pdf == 20 or pdf == 21:
-                    ok = _icao_known(keys, times, x, t0_s + pend_t0 / rate_hz, ttl)
-                if ok:
-                    hits += 1
-                    hit_mask = mask
-            if hits == 1:
-                nfix = 0
-                for k in range(ne):
-                    if (hit_mask >> k) & 1:
-                        j = era[k]
-                        pend_msg[j >> 3] ^= np.uint8(0x80 >> (j & 7))
-                        nfix += 1
-                out_msg[nout, :] = pend_msg
-                out_pos[nout] = pend_t0
-                out_fix[nout] = nfix
-                d0 = int(pend_t0 + PREAMBLE_US * sp)
-                d1 = int(best_t0)
-                pw = 0.0
-                for k in range(d0, d1):
-                    pw += float(m[k]) * float(m[k])
-                out_rssi[nout] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
-                nout += 1
-                stats[1] += 1
-                stats[2] += 1
-        pend_ok = False
+        # A frame ending under this one's preamble: its last bits are garbled, so the scan
+        # failed it or read it weakly (a DF11 with a false interrogator code). Unless a
+        # clean frame was output there, look for it with this frame's pulses known.
+        # (A frame output by the previous call cannot be replaced: leave it.)
+        if nout < maxout and not (last_end > best_t0 and (last_score >= S_CLEAN11
+                                                          or last_idx < 0)):
+            lev_b = _data_level(c, m, best_t0 + PREAMBLE_US * sp, sp, 16)
+            rs = _recover_under(c, m, best_t0, lev_b, sp, nl, pulse_to_gap, pulse_to_noise,
+                                crc_table, ebit112, ebit56, keys, times, t0_s, rate_hz, ttl,
+                                rec_msg, rec_info)
+            if rs != S_NONE:
+                ra = rec_info[0]
+                same = last_idx >= 0 and abs(out_pos[last_idx] - ra) < 2.0 * sp
+                if same and rs < S_CLEAN11 and (last_score == S_FIX1 or last_score == S_FIX2):
+                    rs = S_NONE  # a CRC repair by the scan stands against flipped guesses
+                if rs != S_NONE:
+                    k = last_idx if same else nout
+                    out_msg[k, :] = rec_msg
+                    out_pos[k] = ra
+                    out_fix[k] = int(rec_info[1])
+                    d0 = int(ra + PREAMBLE_US * sp)
+                    d1 = int(best_t0)
+                    pw = 0.0
+                    for q in range(d0, d1):
+                        pw += float(m[q]) * float(m[q])
+                    out_rssi[k] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
+                    if not same:
+                        nout += 1
+                        stats[1] += 1
+                    if rec_info[1] > 0:
+                        stats[2] += 1
+                    if rs >= S_CLEAN11:
+                        ra_aa = (int(rec_msg[1]) << 16) | (int(rec_msg[2]) << 8) | int(rec_msg[3])
+                        if (rec_msg[0] >> 3) != 18 or (rec_msg[0] & 7) == 0:
+                            h = _icao_slot(keys, ra_aa)
+                            keys[h] = ra_aa
+                            times[h] = t0_s + ra / rate_hz
         # Clean DF11/17/18 teach the ICAO filter (DF18 only for CF 0: an ICAO address).
         if best_score >= S_CLEAN11 and (df != 18 or (best[0] & 7) == 0):
             aa = (int(best[1]) << 16) | (int(best[2]) << 8) | int(best[3])
@@ -825,12 +985,17 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             for k in range(d0, d1):
                 pw += float(m[k]) * float(m[k])
             out_rssi[nout] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
+            last_idx = nout
+            last_score = best_score
+            last_end = best_t0 + (PREAMBLE_US + nbits) * sp
             nout += 1
         stats[1] += 1
         if best_fix > 0:
             stats[2] += 1
         busy_end = best_t0 + (PREAMBLE_US + nbits) * sp
         s = max(s + 1, int(best_t0 + nbits * sp))
+    carry[0] = last_end
+    carry[1] = last_score
     return nout, s
 
 

@@ -103,6 +103,10 @@ class Decoder:
         self._tail_abs = 0
         self._next_abs = 2  # phases reach 1 sample back
         self._busy_end_abs = 0.0  # end of the last accepted frame (samples from stream start)
+        self._last_abs = np.array([-1e300, 0.0])  # the kernel's last output: end, score
+        # Kept behind the next scan start: a frame ending under the next frame's preamble
+        # may have to be found again there (demod._recover_under).
+        self._back = int(math.ceil((demod.PREAMBLE_US + 120) * self._sp)) + 4
         self.sync = sync
         t1 = repair.TABLE1_112
         t2 = repair.table2_112() if fix_bits == 2 else t1
@@ -186,6 +190,7 @@ class Decoder:
         out_fix = np.zeros(cap, np.int64)
         st = self._stats_arr
         st[:] = 0
+        carry = np.array([self._last_abs[0] - base, self._last_abs[1]])
         t0_s = self.t_start_s + base / self.rate_hz
         s1, p1, s5, p5 = self._tabs
         nout, s_next = demod.demodulate(
@@ -193,8 +198,9 @@ class Decoder:
             s1, p1, s5, p5, self._tab2[0], self._tab2[1], self.fix_bits == 2,
             CRC_TABLE, self.filter.keys, self.filter.times, self.filter.ttl_s,
             repair.EBIT_112, repair.EBIT_56,
-            out_msg, out_pos, out_rssi, out_fix, st,
+            out_msg, out_pos, out_rssi, out_fix, st, carry,
         )
+        self._last_abs[:] = (carry[0] + base, carry[1])
         self.stats.preambles += int(st[0])
         self.stats.accepted += int(st[1])
         self.stats.repaired += int(st[2])
@@ -220,7 +226,7 @@ class Decoder:
                     corrected_bits=int(out_fix[i]),
                 )
             )
-        keep = max(min(s_next, stop) - 2, 0)
+        keep = max(min(s_next, stop) - 2 - self._back, 0)
         self._tail = buf[keep:].copy()
         self._tail_abs = base + keep
         self._next_abs = base + int(s_next)
