@@ -97,7 +97,8 @@ def _cum(c, m, x):
 
 @njit(cache=True, inline="always")
 def _preamble(c, m, t0, sp):
-    # (weakest pulse, mean pulse, mean quiet part) of a preamble at t0, per sample.
+    # (weakest pulse, mean pulse, mean quiet part, second-weakest pulse) of a preamble
+    # at t0, per sample.
     half = 0.5 * sp
     pa = _integ(c, m, t0, t0 + half)
     pb = _integ(c, m, t0 + sp, t0 + sp + half)
@@ -106,7 +107,12 @@ def _preamble(c, m, t0, sp):
     g = (_integ(c, m, t0 + half, t0 + sp) + _integ(c, m, t0 + 1.5 * sp, t0 + 3.5 * sp)
          + _integ(c, m, t0 + 4.0 * sp, t0 + 4.5 * sp)
          + _integ(c, m, t0 + 5.0 * sp, t0 + 8.0 * sp)) / (6.0 * sp)
-    return min(min(pa, pb), min(pc, pd)) / half, (pa + pb + pc + pd) / (4.0 * half), g
+    lo1 = min(pa, pb)
+    hi1 = max(pa, pb)
+    lo2 = min(pc, pd)
+    hi2 = max(pc, pd)
+    second = min(max(lo1, lo2), min(hi1, hi2))
+    return min(lo1, lo2) / half, (pa + pb + pc + pd) / (4.0 * half), g, second / half
 
 
 @njit(cache=True)
@@ -258,6 +264,26 @@ def _weak_bits(conf, nbits, fixpos, max_rank):
         if weaker >= max_rank * nfix:
             return False
     return True
+
+
+@njit(cache=True)
+def _iid_or_error(msg, nbits, conf, crc_table, fixpos, max_rank):
+    """A DF11 whose parity leaves a non-zero interrogator code: a real code, or one weak
+    bit read wrong? If a single flip among the code bits clears it and that bit is among
+    the least certain of the frame, it is an error: repair it. Returns (score, bits)."""
+    syn = _crc_syndrome(msg, 7, crc_table)
+    if syn == 0 or (syn & (syn - 1)) != 0:
+        return S_IID, 0
+    k = 0
+    while (syn >> k) != 1:
+        k += 1
+    j = nbits - 1 - k
+    fixpos[0] = j
+    fixpos[1] = -1
+    if not _weak_bits(conf, nbits, fixpos, max_rank):
+        return S_IID, 0
+    msg[j >> 3] ^= np.uint8(0x80 >> (j & 7))
+    return S_FIX1, 1
 
 
 @njit(cache=True)
@@ -474,6 +500,17 @@ def _data_level(c, m, a, sp, nb):
 
 
 @njit(cache=True)
+def _data_contrast(c, m, a, sp, nb):
+    # Mean |first chip - second chip| over nb data bits from a, per sample.
+    half = 0.5 * sp
+    tot = 0.0
+    for j in range(nb):
+        x = a + j * sp
+        tot += abs(_integ(c, m, x, x + half) - _integ(c, m, x + half, x + sp))
+    return tot / (nb * half)
+
+
+@njit(cache=True)
 def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, msg, conf, kind):
     """Slice frame A (start t0a) whose tail lies under frame B's preamble (start t0b).
 
@@ -527,7 +564,7 @@ TAIL_FLIP_BITS = 8  # bits a tail recovery may flip among: all erasures, then le
 
 @njit(cache=True)
 def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_table,
-                   ebit112, ebit56, keys, times, t0_s, rate_hz, ttl, out, info):
+                   ebit112, ebit56, keys, times, t0_s, rate_hz, ttl, busy, out, info):
     """Find a frame A that ends under the preamble of frame B (start t0b), which the scan
     could not read because B's pulses garble A's last bits; returns its score.
 
@@ -535,7 +572,10 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
     of B. The best-correlated starts are sliced with _tail_slice, and if the CRC fails,
     every set of flips among the erasures and least certain bits is tried: exactly one
     set may give a clean CRC, and then the address must have been heard recently.
-    info receives (start, bits flipped, level).
+    A's preamble may itself lie on the tail of an earlier frame: busy holds the start and
+    end of the last frame output and the end of the one before; a preamble on the tail of
+    either is judged as the scan judges such preambles. info receives (start, bits
+    flipped, level).
     """
     msg = np.zeros(14, np.uint8)
     conf = np.zeros(112, np.float64)
@@ -543,8 +583,8 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
     cand = np.zeros(TAIL_FLIP_BITS, np.int64)
     best_t = np.full(4, -1.0)
     best_c = np.full(4, -1e300)
-    best_l = np.zeros(4)
     best_n = np.zeros(4, np.int64)
+    best_r = np.zeros(4, np.bool_)
     for nb in (112, 56):
         lo_t = t0b - (PREAMBLE_US + nb) * sp
         steps = int(PREAMBLE_US * sp * 4.0)  # quarter-sample steps: A ends in B's preamble
@@ -552,29 +592,42 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
             t0 = lo_t + 0.25 * i
             if t0 < 1.0:
                 continue
-            pmin, pmean, g = _preamble(c, m, t0, sp)
+            # A is the last frame output, or starts on its tail or after it.
+            is_last = abs(t0 - busy[0]) <= sp
+            if not is_last and t0 < busy[1] - PREAMBLE_US * sp:
+                continue
+            pmin, pmean, g, p2 = _preamble(c, m, t0, sp)
+            relax = t0 < (busy[2] if is_last else busy[1])
+            if relax:
+                g = nl
+                pmin = p2
             if not (pmin > pulse_to_gap * g and pmean > pulse_to_noise * nl):
                 continue
             cr = pmean - g
+            if relax:
+                # The earlier frame's pulses inflate this preamble: rank by A's first data
+                # bits instead, which lie past that frame's end.
+                cr = _data_contrast(c, m, t0 + PREAMBLE_US * sp, sp, 8) - nl
             k = 3
             if cr <= best_c[k]:
                 continue
             while k > 0 and best_c[k - 1] < cr:
                 best_c[k] = best_c[k - 1]
                 best_t[k] = best_t[k - 1]
-                best_l[k] = best_l[k - 1]
                 best_n[k] = best_n[k - 1]
+                best_r[k] = best_r[k - 1]
                 k -= 1
+            best_r[k] = relax
             best_c[k] = cr
             best_t[k] = t0
-            best_l[k] = pmean
             best_n[k] = nb
     for q in range(4):
         if best_t[q] < 0.0:
             break
         t0 = best_t[q]
         nbits = best_n[q]
-        _tail_slice(c, m, t0, nbits, best_l[q], nl, t0b, lev_b, sp, msg, conf, kind)
+        lev_a = _data_level(c, m, t0 + PREAMBLE_US * sp, sp, 16)
+        _tail_slice(c, m, t0, nbits, lev_a, nl, t0b, lev_b, sp, msg, conf, kind)
         df = msg[0] >> 3
         if not _valid_df(df) or (df >= 16) != (nbits == 112):
             continue
@@ -582,11 +635,13 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
         syn = _crc_syndrome(msg, nby, crc_table)
         t_s = t0_s + t0 / rate_hz
         ap = not (df == 11 or df == 17 or df == 18)
+        if ap and best_r[q]:
+            continue  # an address alone is too weak a check for such a preamble
         if syn == 0 and not ap:
             out[:] = msg
             info[0] = t0
             info[1] = 0.0
-            info[2] = best_l[q]
+            info[2] = lev_a
             return S_CLEAN if df != 11 else S_CLEAN11
         # Flip candidates: erasures first, then by margin; never the DF bits.
         nc = 0
@@ -642,7 +697,7 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
         out[:] = msg
         info[0] = t0
         info[1] = float(nfix)
-        info[2] = best_l[q]
+        info[2] = lev_a
         return S_AP if ap else S_SOFT
     return S_NONE
 
@@ -710,12 +765,16 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
     order2 = np.empty(MAX_PHASES, np.int64)
     merged = np.empty(2 * MAX_PHASES, np.int64)
     dcorr = np.zeros(MAX_PHASES, np.float64)
+    tried_t0 = np.zeros(MAX_PHASES, np.float64)
+    relaxed = np.zeros(MAX_PHASES, np.bool_)  # passed only with one pulse let off
     rec_msg = np.zeros(14, np.uint8)
     rec_info = np.zeros(3, np.float64)
     # The last frame output: a frame under this one's preamble may be it, read wrong.
     last_idx = -1
     last_end = carry[0]
     last_score = int(carry[1])
+    prev_end = -1e300
+    busy = np.zeros(3, np.float64)
     s = start
     busy_end = -1.0  # end of the last decoded frame (samples of m)
     last = min(stop, n - int(long_len) - 3)
@@ -742,14 +801,19 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         for ph in range(n_phases):
             t0 = s - 1.0 + 3.0 * ph / n_phases
             okph[ph] = False
+            relaxed[ph] = False
             corr[ph] = -1e30
             if t0 < 0.0:
                 continue
-            pmin, pmean, g = _preamble(c, m, t0, sp)
+            pmin, pmean, g, p2 = _preamble(c, m, t0, sp)
             if t0 < busy_end:
                 # This preamble lies on the tail of the frame just decoded, whose pulses
-                # fill its quiet parts: judge it against the noise instead (CRC decides).
+                # fill its quiet parts: judge it against the noise instead (CRC decides),
+                # and let one pulse be cancelled by a pulse of that frame (opposite phase).
                 g = nl
+                if pmin <= pulse_to_gap * g:
+                    relaxed[ph] = True
+                pmin = p2
             corr[ph] = pmean - g
             plev[ph] = pmean
             if t0 < busy_end and rank_data:
@@ -800,8 +864,17 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                 continue
             if tried >= (n_decode if s >= busy_end else min(n_decode, 8)):
                 break  # on a decoded frame's tail most hits are its own pulses: try fewer
-            tried += 1
             t0 = s - 1.0 + 3.0 * ph / n_phases
+            if on_tail:
+                # There the ranks are loose: spread the tries over the phases.
+                near = False
+                for k in range(tried):
+                    if abs(tried_t0[k] - t0) < 0.0 * half:
+                        near = True
+                if near:
+                    continue
+            tried_t0[tried] = t0
+            tried += 1
             a = t0 + PREAMBLE_US * sp
             nbits = 112
             fa = _cum(c, m, a)
@@ -872,6 +945,10 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                 if fix > 0 and weak and not _weak_bits(conf, nbits, fixpos, max_rank):
                     sc = S_NONE
                     fix = 0
+            if sc == S_IID:
+                sc, fix = _iid_or_error(work, nbits, conf, crc_table, fixpos, max_rank)
+            if relaxed[ph] and (sc == S_AP or sc == S_IID):
+                sc = S_NONE  # an address alone is too weak a check for such a preamble
             if sc == S_NONE and soft_bits > 0:
                 sc, fix = _soft_repair(msg, chip_lo, chip_hi, nbits, soft_bits, work,
                                        crc_table, ebit112, ebit56, keys, times, t_s, ttl)
@@ -935,39 +1012,50 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         # failed it or read it weakly (a DF11 with a false interrogator code). Unless a
         # clean frame was output there, look for it with this frame's pulses known.
         # (A frame output by the previous call cannot be replaced: leave it.)
-        if nout < maxout and not (last_end > best_t0 and (last_score >= S_CLEAN11
-                                                          or last_idx < 0)):
-            lev_b = _data_level(c, m, best_t0 + PREAMBLE_US * sp, sp, 16)
-            rs = _recover_under(c, m, best_t0, lev_b, sp, nl, pulse_to_gap, pulse_to_noise,
+        # Each frame found so may in turn have one under its own preamble (a chain).
+        cur_t0 = best_t0
+        cur_lev = _data_level(c, m, best_t0 + PREAMBLE_US * sp, sp, 16)
+        busy[0] = out_pos[last_idx] if last_idx >= 0 else -1e300
+        busy[1] = last_end
+        busy[2] = prev_end
+        for _depth in range(3):
+            if nout >= maxout or (last_end > cur_t0 and (last_score >= S_CLEAN11
+                                                         or last_idx < 0)):
+                break
+            rs = _recover_under(c, m, cur_t0, cur_lev, sp, nl, pulse_to_gap, pulse_to_noise,
                                 crc_table, ebit112, ebit56, keys, times, t0_s, rate_hz, ttl,
-                                rec_msg, rec_info)
-            if rs != S_NONE:
-                ra = rec_info[0]
-                same = last_idx >= 0 and abs(out_pos[last_idx] - ra) < 2.0 * sp
-                if same and rs < S_CLEAN11 and (last_score == S_FIX1 or last_score == S_FIX2):
-                    rs = S_NONE  # a CRC repair by the scan stands against flipped guesses
-                if rs != S_NONE:
-                    k = last_idx if same else nout
-                    out_msg[k, :] = rec_msg
-                    out_pos[k] = ra
-                    out_fix[k] = int(rec_info[1])
-                    d0 = int(ra + PREAMBLE_US * sp)
-                    d1 = int(best_t0)
-                    pw = 0.0
-                    for q in range(d0, d1):
-                        pw += float(m[q]) * float(m[q])
-                    out_rssi[k] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
-                    if not same:
-                        nout += 1
-                        stats[1] += 1
-                    if rec_info[1] > 0:
-                        stats[2] += 1
-                    if rs >= S_CLEAN11:
-                        ra_aa = (int(rec_msg[1]) << 16) | (int(rec_msg[2]) << 8) | int(rec_msg[3])
-                        if (rec_msg[0] >> 3) != 18 or (rec_msg[0] & 7) == 0:
-                            h = _icao_slot(keys, ra_aa)
-                            keys[h] = ra_aa
-                            times[h] = t0_s + ra / rate_hz
+                                busy, rec_msg, rec_info)
+            if rs == S_NONE:
+                break
+            ra = rec_info[0]
+            same = last_idx >= 0 and abs(out_pos[last_idx] - ra) < 2.0 * sp
+            if same and (last_score >= S_CLEAN11 or (rs < S_CLEAN11 and (
+                    last_score == S_FIX1 or last_score == S_FIX2))):
+                break  # a clean frame, or a CRC repair by the scan, stands
+            k = last_idx if same else nout
+            out_msg[k, :] = rec_msg
+            out_pos[k] = ra
+            out_fix[k] = int(rec_info[1])
+            d0 = int(ra + PREAMBLE_US * sp)
+            d1 = int(cur_t0)
+            pw = 0.0
+            for q in range(d0, d1):
+                pw += float(m[q]) * float(m[q])
+            out_rssi[k] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
+            if rec_info[1] > 0:
+                stats[2] += 1
+            if rs >= S_CLEAN11 and ((rec_msg[0] >> 3) != 18 or (rec_msg[0] & 7) == 0):
+                ra_aa = (int(rec_msg[1]) << 16) | (int(rec_msg[2]) << 8) | int(rec_msg[3])
+                h = _icao_slot(keys, ra_aa)
+                keys[h] = ra_aa
+                times[h] = t0_s + ra / rate_hz
+            if same:
+                last_score = rs
+                break
+            nout += 1
+            stats[1] += 1
+            cur_t0 = ra
+            cur_lev = _data_level(c, m, ra + PREAMBLE_US * sp, sp, 16)
         # Clean DF11/17/18 teach the ICAO filter (DF18 only for CF 0: an ICAO address).
         if best_score >= S_CLEAN11 and (df != 18 or (best[0] & 7) == 0):
             aa = (int(best[1]) << 16) | (int(best[2]) << 8) | int(best[3])
@@ -987,6 +1075,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             out_rssi[nout] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
             last_idx = nout
             last_score = best_score
+            prev_end = last_end
             last_end = best_t0 + (PREAMBLE_US + nbits) * sp
             nout += 1
         stats[1] += 1
