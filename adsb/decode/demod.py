@@ -489,25 +489,18 @@ def _slice_aligned(m, i0, work, conf):
 
 
 @njit(cache=True)
-def _data_level(c, m, a, sp, nb):
-    # Mean pulse level over nb data bits from a: the lit chip of each bit, per sample.
+def _data_chips(c, m, a, sp, nb):
+    # Over nb data bits from a, per sample: (mean lit-chip level, mean chip contrast).
     half = 0.5 * sp
-    tot = 0.0
+    lit = 0.0
+    con = 0.0
     for j in range(nb):
         x = a + j * sp
-        tot += max(_integ(c, m, x, x + half), _integ(c, m, x + half, x + sp))
-    return tot / (nb * half)
-
-
-@njit(cache=True)
-def _data_contrast(c, m, a, sp, nb):
-    # Mean |first chip - second chip| over nb data bits from a, per sample.
-    half = 0.5 * sp
-    tot = 0.0
-    for j in range(nb):
-        x = a + j * sp
-        tot += abs(_integ(c, m, x, x + half) - _integ(c, m, x + half, x + sp))
-    return tot / (nb * half)
+        lo = _integ(c, m, x, x + half)
+        hi = _integ(c, m, x + half, x + sp)
+        lit += max(lo, hi)
+        con += abs(lo - hi)
+    return lit / (nb * half), con / (nb * half)
 
 
 @njit(cache=True)
@@ -607,7 +600,7 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
             if relax:
                 # The earlier frame's pulses inflate this preamble: rank by A's first data
                 # bits instead, which lie past that frame's end.
-                cr = _data_contrast(c, m, t0 + PREAMBLE_US * sp, sp, 8) - nl
+                cr = _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, 8)[1] - nl
             k = 3
             if cr <= best_c[k]:
                 continue
@@ -626,7 +619,7 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
             break
         t0 = best_t[q]
         nbits = best_n[q]
-        lev_a = _data_level(c, m, t0 + PREAMBLE_US * sp, sp, 16)
+        lev_a = _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, 16)[0]
         _tail_slice(c, m, t0, nbits, lev_a, nl, t0b, lev_b, sp, msg, conf, kind)
         df = msg[0] >> 3
         if not _valid_df(df) or (df >= 16) != (nbits == 112):
@@ -1014,7 +1007,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         # (A frame output by the previous call cannot be replaced: leave it.)
         # Each frame found so may in turn have one under its own preamble (a chain).
         cur_t0 = best_t0
-        cur_lev = _data_level(c, m, best_t0 + PREAMBLE_US * sp, sp, 16)
+        cur_lev = _data_chips(c, m, best_t0 + PREAMBLE_US * sp, sp, 16)[0]
         busy[0] = out_pos[last_idx] if last_idx >= 0 else -1e300
         busy[1] = last_end
         busy[2] = prev_end
@@ -1055,7 +1048,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             nout += 1
             stats[1] += 1
             cur_t0 = ra
-            cur_lev = _data_level(c, m, ra + PREAMBLE_US * sp, sp, 16)
+            cur_lev = _data_chips(c, m, ra + PREAMBLE_US * sp, sp, 16)[0]
         # Clean DF11/17/18 teach the ICAO filter (DF18 only for CF 0: an ICAO address).
         if best_score >= S_CLEAN11 and (df != 18 or (best[0] & 7) == 0):
             aa = (int(best[1]) << 16) | (int(best[2]) << 8) | int(best[3])
