@@ -64,6 +64,7 @@ class DemodParams:
     pulse_to_noise: float = 1.6  # mean preamble pulse level over the noise mean
     n_phases: int = 32  # preamble phases tried over [-1, +2) samples of a stage-1 hit
     n_decode: int = 8  # best phases sliced into bits and scored
+    coarse: float = 0.85  # a coarse phase test first, thresholds times this (0: off)
 
     def array(self) -> np.ndarray:
         """The parameters as the float64 vector the compiled kernel takes."""
@@ -72,7 +73,7 @@ class DemodParams:
         return np.array([self.stage1_k, self.pulse_to_gap, self.pulse_to_noise,
                          self.n_phases, self.n_decode, self.stage1_sum, self.stage1_gap, self.isi,
                          self.repair_rank, self.repair_snr, float(self.rank_data),
-                         float(self.step2), self.n_looks, self.soft_bits],
+                         float(self.step2), self.n_looks, self.soft_bits, self.coarse],
                         dtype=np.float64)
 
 # Scores of a decoded candidate (higher is better).
@@ -100,13 +101,16 @@ def _preamble(c, m, t0, sp):
     # (weakest pulse, mean pulse, mean quiet part, second-weakest pulse) of a preamble
     # at t0, per sample.
     half = 0.5 * sp
-    pa = _integ(c, m, t0, t0 + half)
-    pb = _integ(c, m, t0 + sp, t0 + sp + half)
-    pc = _integ(c, m, t0 + 3.5 * sp, t0 + 4.0 * sp)
-    pd = _integ(c, m, t0 + 4.5 * sp, t0 + 5.0 * sp)
-    g = (_integ(c, m, t0 + half, t0 + sp) + _integ(c, m, t0 + 1.5 * sp, t0 + 3.5 * sp)
-         + _integ(c, m, t0 + 4.0 * sp, t0 + 4.5 * sp)
-         + _integ(c, m, t0 + 5.0 * sp, t0 + 8.0 * sp)) / (6.0 * sp)
+    # The ten windows share their edges: nine running-sum reads instead of twenty.
+    e0 = _cum(c, m, t0)
+    pa = _cum(c, m, t0 + half) - e0
+    e2 = _cum(c, m, t0 + sp)
+    pb = _cum(c, m, t0 + sp + half) - e2
+    e4 = _cum(c, m, t0 + 3.5 * sp)
+    pc = _cum(c, m, t0 + 4.0 * sp) - e4
+    e6 = _cum(c, m, t0 + 4.5 * sp)
+    pd = _cum(c, m, t0 + 5.0 * sp) - e6
+    g = (_cum(c, m, t0 + 8.0 * sp) - e0 - (pa + pb + pc + pd)) / (6.0 * sp)
     lo1 = min(pa, pb)
     hi1 = max(pa, pb)
     lo2 = min(pc, pd)
@@ -268,22 +272,25 @@ def _weak_bits(conf, nbits, fixpos, max_rank):
 
 @njit(cache=True)
 def _iid_or_error(msg, nbits, conf, crc_table, fixpos, max_rank):
-    """A DF11 whose parity leaves a non-zero interrogator code: a real code, or one weak
-    bit read wrong? If a single flip among the code bits clears it and that bit is among
-    the least certain of the frame, it is an error: repair it. Returns (score, bits)."""
+    """A DF11 whose parity leaves a non-zero interrogator code: a real code, or weak bits
+    read wrong? If one or two flips among the code bits clear it and those bits are among
+    the least certain of the frame, they are errors: repair them. Returns (score, bits)."""
     syn = _crc_syndrome(msg, 7, crc_table)
-    if syn == 0 or (syn & (syn - 1)) != 0:
-        return S_IID, 0
-    k = 0
-    while (syn >> k) != 1:
-        k += 1
-    j = nbits - 1 - k
-    fixpos[0] = j
+    n = 0
+    fixpos[0] = -1
     fixpos[1] = -1
-    if not _weak_bits(conf, nbits, fixpos, max_rank):
+    for k in range(7):
+        if (syn >> k) & 1:
+            if n == 2:
+                return S_IID, 0
+            fixpos[n] = nbits - 1 - k
+            n += 1
+    if n == 0 or not _weak_bits(conf, nbits, fixpos, max_rank):
         return S_IID, 0
-    msg[j >> 3] ^= np.uint8(0x80 >> (j & 7))
-    return S_FIX1, 1
+    for f in range(n):
+        j = fixpos[f]
+        msg[j >> 3] ^= np.uint8(0x80 >> (j & 7))
+    return (S_FIX1 if n == 1 else S_FIX2), n
 
 
 @njit(cache=True)
@@ -718,6 +725,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
     step2 = params[11] > 0.0
     n_looks = int(params[12])
     soft_bits = int(params[13])
+    coarse = params[14]
     pulse_to_gap = params[1]
     pulse_to_noise = params[2]
     n_phases = int(params[3])
@@ -790,6 +798,22 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             continue
         stats[3] += 1
         nl = noise[s // NOISE_BLOCK]
+        if s >= busy_end and coarse > 0.0:
+            # Most hits are noise: a quarter of the phases with thresholds eased by
+            # `coarse` must show a preamble before all are tested (the tests are smooth
+            # in the phase, so a passing phase has a passing neighbour).
+            near = False
+            for ph in range(0, n_phases, 4):
+                t0 = s - 1.0 + 3.0 * ph / n_phases
+                if t0 < 0.0:
+                    continue
+                pmin, pmean, g, _ = _preamble(c, m, t0, sp)
+                if pmin > coarse * pulse_to_gap * g and pmean > coarse * pulse_to_noise * nl:
+                    near = True
+                    break
+            if not near:
+                s += 1
+                continue
         any_ok = False
         for ph in range(n_phases):
             t0 = s - 1.0 + 3.0 * ph / n_phases
