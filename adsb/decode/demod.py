@@ -511,25 +511,29 @@ def _data_chips(c, m, a, sp, nb):
 
 
 @njit(cache=True)
-def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, msg, conf, kind):
+def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, isi, msg, conf, kind):
     """Slice frame A (start t0a) whose tail lies under frame B's preamble (start t0b).
 
     A chip of A that one of B's four pulses covers enough to outweigh half of A's pulse
     is dirty. A bit with one dirty chip is read from its clean chip alone, as a level
     against the midpoint of A's pulse level and the noise; a bit with both chips dirty is
-    an erasure. kind[j]: 0 clean, 1 read from one chip, 2 erased; conf[j] the margin.
+    an erasure. A second look takes the neighbours' spill (isi) off, as the scan does.
+    kind[j]: 0 clean, 1 read from one chip, 2 erased; conf[j] the margin.
     """
     half = 0.5 * sp
     mg = 0.2 * sp  # B's band-limited edges reach ~0.2 us past its nominal pulse
     thr = 0.5 * (lev_a + nl) * half
     lim = 0.3 * lev_a * half
+    spill = isi * lev_a * half
     a = t0a + PREAMBLE_US * sp
-    for k in range(14):
-        msg[k] = 0
+    los = np.empty(nbits)
+    his = np.empty(nbits)
+    bits = np.empty(nbits, np.int64)
+    bits2 = np.empty(nbits, np.int64)
     for j in range(nbits):
         x = a + j * sp
-        lo = _integ(c, m, x, x + half)
-        hi = _integ(c, m, x + half, x + sp)
+        los[j] = _integ(c, m, x, x + half)
+        his[j] = _integ(c, m, x + half, x + sp)
         d_lo = 0.0
         d_hi = 0.0
         for p in range(4):
@@ -539,23 +543,40 @@ def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, msg, conf, kind):
             d_hi += max(0.0, min(p1, x + sp) - max(p0, x + half))
         dl = d_lo * lev_b > lim
         dh = d_hi * lev_b > lim
-        if dl and dh:
-            b = 1 if lo > hi else 0
-            kind[j] = 2
-            conf[j] = 0.0
-        elif dl:
-            b = 0 if hi > thr else 1
+        kind[j] = 2 if (dl and dh) else (0 if not (dl or dh) else (1 if dl else 3))
+    for look in range(2):
+        for j in range(nbits):
+            lo = los[j]
+            hi = his[j]
+            if look == 1:  # the first look's decisions stand for the neighbours
+                if j > 0 and bits[j - 1] == 0:
+                    lo -= spill
+                if j + 1 < nbits and bits[j + 1] == 1:
+                    hi -= spill
+            k = kind[j]
+            if k == 2:
+                b = 1 if lo > hi else 0
+                cf = 0.0
+            elif k == 1:  # the first chip is dirty: read the second
+                b = 0 if hi > thr else 1
+                cf = abs(hi - thr)
+            elif k == 3:  # the second chip is dirty: read the first
+                b = 1 if lo > thr else 0
+                cf = abs(lo - thr)
+            else:
+                b = 1 if lo > hi else 0
+                cf = abs(lo - hi)
+            if look == 0:
+                bits[j] = b
+            else:
+                bits2[j] = b
+                conf[j] = cf
+    for k in range(14):
+        msg[k] = 0
+    for j in range(nbits):
+        if kind[j] == 3:
             kind[j] = 1
-            conf[j] = abs(hi - thr)
-        elif dh:
-            b = 1 if lo > thr else 0
-            kind[j] = 1
-            conf[j] = abs(lo - thr)
-        else:
-            b = 1 if lo > hi else 0
-            kind[j] = 0
-            conf[j] = abs(lo - hi)
-        if b:
+        if bits2[j]:
             msg[j >> 3] |= np.uint8(0x80 >> (j & 7))
 
 
@@ -563,7 +584,7 @@ TAIL_FLIP_BITS = 8  # bits a tail recovery may flip among: all erasures, then le
 
 
 @njit(cache=True)
-def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_table,
+def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, crc_table,
                    ebit112, ebit56, keys, times, t0_s, rate_hz, ttl, busy, out, info):
     """Find a frame A that ends under the preamble of frame B (start t0b), which the scan
     could not read because B's pulses garble A's last bits; returns its score.
@@ -627,7 +648,7 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, crc_t
         t0 = best_t[q]
         nbits = best_n[q]
         lev_a = _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, 16)[0]
-        _tail_slice(c, m, t0, nbits, lev_a, nl, t0b, lev_b, sp, msg, conf, kind)
+        _tail_slice(c, m, t0, nbits, lev_a, nl, t0b, lev_b, sp, isi, msg, conf, kind)
         df = msg[0] >> 3
         if not _valid_df(df) or (df >= 16) != (nbits == 112):
             continue
@@ -778,6 +799,10 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
     busy = np.zeros(3, np.float64)
     s = start
     busy_end = -1.0  # end of the last decoded frame (samples of m)
+    # The last 8 us of a strong candidate that failed: a frame starting there garbles its
+    # tail, so such a preamble is judged as one on a decoded frame's tail.
+    soft_lo = -1.0
+    soft_hi = -1.0
     last = min(stop, n - int(long_len) - 3)
     while s < last:
         # Branch-free sum first: in noise most samples stop here.
@@ -793,12 +818,13 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         # The quiet parts of the preamble (samples well inside 1.5-3.5 us and 5-8 us) must
         # be low against the pulses: this stops most hits inside other frames' data.
         gq = (m[s + g0] + m[s + g1] + m[s + g2] + m[s + g3] + m[s + g4] + m[s + g5])
-        if s >= busy_end and gq * 4.0 > stage1_gap * 6.0 * qs:
+        on_tail = s < busy_end or soft_lo <= s < soft_hi
+        if not on_tail and gq * 4.0 > stage1_gap * 6.0 * qs:
             s += 1
             continue
         stats[3] += 1
         nl = noise[s // NOISE_BLOCK]
-        if s >= busy_end and coarse > 0.0:
+        if not on_tail and coarse > 0.0:
             # Most hits are noise: a quarter of the phases with thresholds eased by
             # `coarse` must show a preamble before all are tested (the tests are smooth
             # in the phase, so a passing phase has a passing neighbour).
@@ -823,7 +849,8 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             if t0 < 0.0:
                 continue
             pmin, pmean, g, p2 = _preamble(c, m, t0, sp)
-            if t0 < busy_end:
+            ph_tail = t0 < busy_end or soft_lo <= t0 < soft_hi
+            if ph_tail:
                 # This preamble lies on the tail of the frame just decoded, whose pulses
                 # fill its quiet parts: judge it against the noise instead (CRC decides),
                 # and let one pulse be cancelled by a pulse of that frame (opposite phase).
@@ -833,7 +860,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                 pmin = p2
             corr[ph] = pmean - g
             plev[ph] = pmean
-            if t0 < busy_end and rank_data:
+            if ph_tail and rank_data:
                 # The preamble is blurred by the frame before; rank phases by how cleanly
                 # the first data bits (after that frame) slice instead.
                 a = t0 + PREAMBLE_US * sp
@@ -856,7 +883,6 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         # Best phases by preamble correlation; on a decoded frame's tail, alternate them
         # with the best by data contrast.
         _rank(corr, order, n_phases)
-        on_tail = s < busy_end
         if on_tail and rank_data:
             _rank(dcorr, order2, n_phases)
             k = 0
@@ -875,11 +901,14 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         best_fix = 0
         best_t0 = 0.0
         tried = 0
+        f_nb = 0  # the best-ranked phase with a Mode S DF: its length, start, level
+        f_t0 = 0.0
+        f_lev = 0.0
         for oi in range(n_phases):
             ph = order[oi]
             if not okph[ph]:
                 continue
-            if tried >= (n_decode if s >= busy_end else min(n_decode, 8)):
+            if tried >= (min(n_decode, 8) if on_tail else n_decode):
                 break  # on a decoded frame's tail most hits are its own pulses: try fewer
             t0 = s - 1.0 + 3.0 * ph / n_phases
             if on_tail:
@@ -920,6 +949,10 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             if nbits == 0:
                 continue
             t_s = t0_s + (t0 / rate_hz)
+            if f_nb == 0:
+                f_nb = nbits
+                f_t0 = t0
+                f_lev = plev[ph]
             for j in range(nbits):
                 bits[j] = 1 if chip_lo[j] > chip_hi[j] else 0
             work[:] = msg
@@ -993,7 +1026,9 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                         m[i0 + 1] + m[i0 + 8]) * 0.5
                 quiet = (m[i0 + 5] + m[i0 + 6] + m[i0 + 12] + m[i0 + 13] + m[i0 + 14]
                          + m[i0 + 15]) / 6.0
-                if h < pulse_to_noise * nl or (not on_tail and quiet > 0.5 * h):
+                # (On a decoded frame's tail its pulses fill the gaps; a failed
+                # candidate's tail is no reason to drop the test.)
+                if h < pulse_to_noise * nl or (s >= busy_end and quiet > 0.5 * h):
                     continue
                 for how in range(2):
                     # The sequence fit, then the level slicer (exact for unfiltered pulses).
@@ -1019,6 +1054,11 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                         best[:] = work
                         break
         if best_score == S_NONE:
+            # (Hits inside that frame's data, where its pulses pass for a preamble, do not
+            # displace it.)
+            if f_nb > 0 and not on_tail and f_t0 > soft_hi and f_lev > repair_snr * nl:
+                soft_hi = f_t0 + (PREAMBLE_US + f_nb) * sp
+                soft_lo = soft_hi - PREAMBLE_US * sp - 1.0
             # The phases tried span 3 samples: on a frame's tail, where nearly every sample
             # is a hit, the next-but-one start still overlaps them.
             s += 2 if (on_tail or step2) else 1
@@ -1040,7 +1080,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                                                          or last_idx < 0)):
                 break
             rs = _recover_under(c, m, cur_t0, cur_lev, sp, nl, pulse_to_gap, pulse_to_noise,
-                                crc_table, ebit112, ebit56, keys, times, t0_s, rate_hz, ttl,
+                                isi, crc_table, ebit112, ebit56, keys, times, t0_s, rate_hz, ttl,
                                 busy, rec_msg, rec_info)
             if rs == S_NONE:
                 break
