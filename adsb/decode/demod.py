@@ -581,6 +581,7 @@ def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, isi, msg, conf, kin
 
 
 TAIL_FLIP_BITS = 8  # bits a tail recovery may flip among: all erasures, then least certain
+TAIL_STARTS = 8  # best-ranked starts a tail recovery slices
 
 
 @njit(cache=True)
@@ -602,10 +603,10 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, 
     conf = np.zeros(112, np.float64)
     kind = np.zeros(112, np.int64)
     cand = np.zeros(TAIL_FLIP_BITS, np.int64)
-    best_t = np.full(4, -1.0)
-    best_c = np.full(4, -1e300)
-    best_n = np.zeros(4, np.int64)
-    best_r = np.zeros(4, np.bool_)
+    best_t = np.full(TAIL_STARTS, -1.0)
+    best_c = np.full(TAIL_STARTS, -1e300)
+    best_n = np.zeros(TAIL_STARTS, np.int64)
+    best_r = np.zeros(TAIL_STARTS, np.bool_)
     for nb in (112, 56):
         lo_t = t0b - (PREAMBLE_US + nb) * sp
         steps = int(PREAMBLE_US * sp * 4.0)  # quarter-sample steps: A ends in B's preamble
@@ -618,18 +619,18 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, 
             if not is_last and t0 < busy[1] - PREAMBLE_US * sp:
                 continue
             pmin, pmean, g, p2 = _preamble(c, m, t0, sp)
+            cr = pmean - g
             relax = t0 < (busy[2] if is_last else busy[1])
             if relax:
                 g = nl
                 pmin = p2
+                # The earlier frame's pulses blur this preamble: rank by A's first data
+                # bits too, which lie past that frame's end (a start shifted into A's
+                # data has as much contrast, but no preamble).
+                cr += _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, 8)[1] - nl
             if not (pmin > pulse_to_gap * g and pmean > pulse_to_noise * nl):
                 continue
-            cr = pmean - g
-            if relax:
-                # The earlier frame's pulses inflate this preamble: rank by A's first data
-                # bits instead, which lie past that frame's end.
-                cr = _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, 8)[1] - nl
-            k = 3
+            k = TAIL_STARTS - 1
             if cr <= best_c[k]:
                 continue
             while k > 0 and best_c[k - 1] < cr:
@@ -642,7 +643,7 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, 
             best_c[k] = cr
             best_t[k] = t0
             best_n[k] = nb
-    for q in range(4):
+    for q in range(TAIL_STARTS):
         if best_t[q] < 0.0:
             break
         t0 = best_t[q]
@@ -1047,6 +1048,8 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                     if fix > 0 and weak and not _weak_bits(conf, anb, fixpos, max_rank):
                         sc = S_NONE
                         fix = 0
+                    if on_tail and (sc == S_AP or sc == S_IID):
+                        sc = S_NONE  # no preamble test here: an address alone is too weak
                     if sc > best_score:
                         best_score = sc
                         best_fix = fix
