@@ -989,13 +989,21 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                     work[j >> 3] |= np.uint8(b << (7 - (j & 7)))
                 for j in range(nbits):
                     bits[j] = nbits_new[j]
-                if (work[0] >> 3) != (msg[0] >> 3):
+                ndf = work[0] >> 3
+                redf = ndf != (msg[0] >> 3)
+                # A new DF (spill had flipped a DF bit) stands only on a clean CRC, and
+                # only one with a CRC of its own and of the same length.
+                if redf and not ((nbits == 112 and (ndf == 17 or ndf == 18))
+                                 or (nbits == 56 and ndf == 11)):
                     break
                 sc, fix = _score(work, syn1_112, pos1_112, syn1_56, pos1_56, syn2, pos2,
                                  use2, crc_table, keys, times, t_s, ttl, fixpos)
                 if fix > 0 and weak and not _weak_bits(conf, nbits, fixpos, max_rank):
                     sc = S_NONE
                     fix = 0
+                if redf and sc < S_CLEAN11:
+                    sc = S_NONE
+                    break
             if sc == S_IID:
                 sc, fix = _iid_or_error(work, nbits, conf, crc_table, fixpos, max_rank)
             if relaxed[ph] and (sc == S_AP or sc == S_IID):
