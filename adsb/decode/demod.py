@@ -294,6 +294,21 @@ def _iid_or_error(msg, nbits, conf, crc_table, fixpos, max_rank):
 
 
 @njit(cache=True)
+def _df_without_spill(chip_lo, chip_hi, spill):
+    # The DF (bits 0-4) re-sliced with the spill of the neighbours (first slice) off.
+    df = 0
+    for j in range(5):
+        lo = chip_lo[j]
+        hi = chip_hi[j]
+        if j > 0 and chip_lo[j - 1] <= chip_hi[j - 1]:
+            lo -= spill
+        if chip_lo[j + 1] > chip_hi[j + 1]:
+            hi -= spill
+        df = (df << 1) | (1 if lo > hi else 0)
+    return df
+
+
+@njit(cache=True)
 def _soft_repair(msg, chip_lo, chip_hi, nbits, max_flips, out, crc_table, ebit112, ebit56,
                  keys, times, t_s, ttl):
     """Soft-decision (Chase) repair of a DF11/17/18 that failed CRC.
@@ -940,7 +955,15 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                 msg[byte] = v
                 if byte == 0:
                     df = v >> 3
-                    if not _valid_df(df):
+                    if not _valid_df(df) and isi > 0.0 and n_looks > 0:
+                        # Spill may have flipped a DF bit: go on if the spill-corrected
+                        # DF has a CRC of its own (the look below must then make it clean).
+                        df = _df_without_spill(chip_lo, chip_hi, isi * plev[ph] * half)
+                        if not (df == 11 or df == 17 or df == 18):
+                            df = 0
+                            nbits = 0
+                            break
+                    elif not _valid_df(df):
                         nbits = 0
                         break
                     if df < 16:
