@@ -3,16 +3,18 @@
 Frames: DF17 of every kind from 40 aircraft plus 20 % DF11; band-limited pulses, random
 sub-sample timing, carrier offset up to +-150 kHz, complex Gaussian noise, u8 quantisation;
 10 % of frames start 0-8 us before their predecessor ends (so ~20 % of frames are in an
-overlapping pair; the figure for the frames clear of overlap is printed too).
-SNR = pulse amplitude over
-complex noise RMS. Prints the percentages and writes docs/figures/decode_sensitivity.png.
+overlapping pair, some in chains of three; the figure for the frames clear of overlap is
+printed too). SNR = pulse amplitude over complex noise RMS. Each band is run on several
+seeds (independent scenes); the median is the figure, the range is printed beside it.
+Prints the percentages and writes docs/figures/decode_sensitivity.png.
 
-    .venv/bin/python benchmarks/sensitivity.py [--frames 3000] [--seed 1]
+    .venv/bin/python benchmarks/sensitivity.py [--frames 3000] [--seeds 5]
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -47,7 +49,8 @@ def main() -> int:
     """Print the sensitivity table and save the plot."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=3000, help="frames per setting")
-    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--seed", type=int, default=1, help="first seed")
+    ap.add_argument("--seeds", type=int, default=5, help="scenes per band")
     ap.add_argument("--rates", type=float, nargs="+", default=[2.4e6, 2.0e6])
     ap.add_argument("--no-plot", action="store_true")
     a = ap.parse_args()
@@ -57,10 +60,15 @@ def main() -> int:
         t = time.time()
         print(f"rate {rate / 1e6:.1f} Msps", flush=True)
         for lo, hi in ((12, 30), (8, 12)):
-            pct, false, pct_clear, iid = run(rate, (lo, hi), a.frames, a.seed)
-            print(f"  SNR uniform {lo}-{hi} dB: {pct:6.2f} % decoded "
-                  f"({pct_clear:6.2f} % of those clear of overlap), {false} false frames, "
-                  f"{iid} DF11 read with an IID", flush=True)
+            runs = [run(rate, (lo, hi), a.frames, a.seed + k) for k in range(a.seeds)]
+            pct = [r[0] for r in runs]
+            clear = [r[2] for r in runs]
+            false = sum(r[1] for r in runs)
+            iid = sum(r[3] for r in runs)
+            print(f"  SNR uniform {lo}-{hi} dB: {statistics.median(pct):6.2f} % decoded "
+                  f"(median of {a.seeds} x {a.frames} frames, range {min(pct):.2f}-"
+                  f"{max(pct):.2f}; {statistics.median(clear):6.2f} % of those clear of "
+                  f"overlap), {false} false frames, {iid} DF11 read with an IID", flush=True)
         ys = []
         for db in curve_db:
             pct, false, _, _ = run(rate, (db, db), a.frames // 3, a.seed + int(db))
