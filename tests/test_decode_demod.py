@@ -400,3 +400,79 @@ def test_frame_with_damaged_preamble_found_by_header_only_from_known_address(
     got = [f.data for f in decode_iq([raw], rate_hz, "cu8", stats=st)]
     assert got == [first, damaged] and st.synced == 1  # never the unheard address
     assert [f.data for f in decode_iq([raw], rate_hz, "cu8", sync=False)] == [first]
+
+
+def _overlap_chain(rng: np.random.Generator, rate: float, frames: list[bytes],
+                   amps: list[float], overlaps_us: list[float]) -> tuple[bytes, list[float]]:
+    """cu8 bytes of frames each starting overlaps_us[k] before the previous one ends."""
+    sp = rate / 1e6
+    t = 100.0 * sp
+    starts = []
+    for k in range(len(frames)):
+        if k:
+            t = starts[-1] + (8 + 8 * len(frames[k - 1])) * sp - overlaps_us[k - 1] * sp
+        starts.append(t + float(rng.uniform(0, 1)))
+    iq = np.zeros(int(starts[-1] + 200 * sp), np.complex64)
+    for s0, data, amp in zip(starts, frames, amps, strict=True):
+        i0 = int(s0)
+        b = modulate_frame(data, rate, frac_offset=s0 - i0, amplitude=amp,
+                           phase_rad=float(rng.uniform(0, 6.28)))
+        iq[i0:i0 + b.size] += b
+    iq += (rng.normal(0, 0.025 / np.sqrt(2), (iq.size, 2)) @ [1, 1j]).astype(np.complex64)
+    return to_bytes(iq, "cu8"), starts
+
+
+@pytest.mark.parametrize("seed", [41, 42, 43])
+def test_chain_of_three_overlapping_frames_all_decoded(seed: int) -> None:
+    # A faint DF11 ends under B's preamble, B ends under the strongest C's: the scan reads
+    # only C; B is found under C's preamble, then A under B's, with the IID of A clean (its
+    # last bits are under B's pulses: read plainly they give a false interrogator code).
+    # The three were heard before (clean frames first): a recovery that flips bits must
+    # come from a known address.
+    rng = np.random.default_rng(seed)
+    rate = 2.4e6
+    a, b, c = df11(0x3C6586), _frame17(rng, icao=0x4CA7E1), _frame17(rng, icao=0xA1B2C3)
+    heard, _ = _overlap_chain(rng, rate, [a, b, c], [0.3, 0.3, 0.3], [-40.0, -40.0])
+    raw, starts = _overlap_chain(rng, rate, [a, b, c], [0.14, 0.3, 0.7], [5.5, 6.5])
+    got = _decode(heard + raw, rate)
+    assert [f.data for f in got] == [a, b, c] * 2
+    for f, s0 in zip(got[3:], starts, strict=True):
+        assert abs(f.t_s * rate - len(heard) / 2 - s0) < 1.5
+
+
+def test_overlapping_pairs_decode_both_at_2_4_msps() -> None:
+    # 150 pairs, the later starting 0-8 us before the earlier ends, 13-30 dB each, in
+    # random order of strength: nearly all frames of both kinds, no false frame.
+    rng = np.random.default_rng(44)
+    rate = 2.4e6
+    pool = frame_mix(rng, 300)
+    sent, raws = [], []
+    for k in range(150):
+        amps = [0.025 * 10 ** (rng.uniform(13, 30) / 20) for _ in range(2)]
+        raw, starts = _overlap_chain(rng, rate, pool[2 * k:2 * k + 2], amps,
+                                     [float(rng.uniform(0, 8))])
+        raws.append(raw)
+        sent.append(pool[2 * k:2 * k + 2])
+    st = DecodeStats()
+    got = list(decode_iq(raws, rate, "cu8", stats=st))
+    want = [d for pair in sent for d in pair]
+    hits = sum(1 for d in want if d in {f.data for f in got})
+    assert hits >= 0.97 * len(want)
+    assert {f.data for f in got} <= set(want)
+
+
+def test_coarse_phase_test_loses_no_frame() -> None:
+    # The quarter-phase pre-test is a speed-up only: near the threshold it must decode
+    # what testing all 32 phases decodes.
+    from adsb.decode.demod import DemodParams
+
+    rng = np.random.default_rng(45)
+    iq, sent = scene(rng, 2.4e6, frame_mix(rng, 900), (9.0, 13.0))
+    raw = to_bytes(iq, "cu8")
+    found = {}
+    for name, coarse in (("full", 0.0), ("fast", DemodParams().coarse)):
+        got = _decode(raw, 2.4e6, params=DemodParams(coarse=coarse))
+        found[name], false, _ = score(sent, [(f.data, f.t_s * 2.4e6) for f in got], 2.4e6)
+        assert false == 0
+    assert DemodParams().coarse > 0 and found["full"].sum() > 400
+    assert (found["full"] & ~found["fast"]).sum() <= 2
