@@ -46,8 +46,9 @@ def agreement(rows: list[tuple[float, str]]) -> dict[str, float]:
     batch = pms.decode([h for _, h in rows], timestamps=[t for t, _ in rows])
     d_own: list[float] = []
     d_batch: list[float] = []
+    d_paired: list[float] = []
     n_air = 0
-    for fr, ref in zip(frames, batch, strict=True):
+    for i, (fr, ref) in enumerate(zip(frames, batch, strict=True)):
         if ref.get("bds") != "0,5":
             continue
         n_air += 1
@@ -57,6 +58,15 @@ def agreement(rows: list[tuple[float, str]]) -> dict[str, float]:
         own = pms.decode(fr.hex, reference=(ref["latitude"], ref["longitude"]))
         d_own.append(distance_m(fix.lat_deg, fix.lon_deg, own["latitude"], own["longitude"]))
         d_batch.append(distance_m(fix.lat_deg, fix.lon_deg, ref["latitude"], ref["longitude"]))
+        # Batch mode writes the arriving frame's position into the pending opposite frame
+        # it pairs with: compare that row with our fix for the frame that resolved it.
+        d = d_batch[-1]
+        if d >= 1.0:
+            j = _resolver(frames, batch, i)
+            if j is not None and id(frames[j]) in fixes:
+                g = fixes[id(frames[j])]
+                d = distance_m(g.lat_deg, g.lon_deg, ref["latitude"], ref["longitude"])
+        d_paired.append(d)
     return {
         "airborne": n_air,
         "resolved": len(d_own),
@@ -64,10 +74,27 @@ def agreement(rows: list[tuple[float, str]]) -> dict[str, float]:
         "own_max_m": max(d_own),
         "batch_within_1m": sum(d < 1.0 for d in d_batch),
         "batch_max_m": max(d_batch),
+        "paired_within_1m": sum(d < 1.0 for d in d_paired),
+        "paired_max_m": max(d_paired),
         "backfilled": table.stats["backfill"],
         "rejected": sum(v for k, v in table.stats.items() if k.startswith("rejected_")),
         "track": [(f.lon_deg, f.lat_deg) for f in sorted(fixes.values(), key=lambda f: f.t_s)],
     }
+
+
+def _resolver(frames: list[Frame], batch: list[dict], i: int, window_s: float = 10.0
+              ) -> int | None:
+    """Index of the next airborne position of the same aircraft, opposite CPR format,
+    within window_s after frame i: the frame whose arrival resolves i's pair in pyModeS."""
+    icao = batch[i].get("icao")
+    fmt = batch[i].get("cpr_format")
+    for j in range(i + 1, len(frames)):
+        if frames[j].t_s - frames[i].t_s > window_s:
+            return None
+        r = batch[j]
+        if r.get("bds") == "0,5" and r.get("icao") == icao and r.get("cpr_format") != fmt:
+            return j
+    return None
 
 
 def first_positions(rows: list[tuple[float, str]]) -> tuple[int, float, int, float]:
@@ -214,6 +241,9 @@ def main() -> int:
     print(f"vs pyModeS batch decode(list): {a['batch_within_1m']} / {a['resolved']} within 1 m "
           f"(max {a['batch_max_m']:.0f} m: its batch mode gives the older frame of each pair the "
           "newer frame's position)")
+    print(f"vs pyModeS batch decode(list), each row against our fix for the frame that resolved "
+          f"it there: {a['paired_within_1m']} / {a['resolved']} within 1 m "
+          f"(max {a['paired_max_m']:.3f} m)")
     i_ours, s_ours, i_pipe, s_pipe = first_positions(rows)
     print(f"first position: ours at message {i_ours} (+{s_ours:.0f} s), "
           f"PipeDecoder streaming at message {i_pipe} (+{s_pipe:.0f} s)")

@@ -65,19 +65,31 @@ def test_sample_replay_resolves_every_airborne_position_like_pymodes() -> None:
         table.update(fr)
     batch = pms.decode([h for _, h in rows], timestamps=[t for t, _ in rows])
     n_air = 0
-    worst = 0.0
-    for fr, ref in zip(frames, batch, strict=True):
-        if ref.get("bds") != "0,5":
-            continue
+    worst = worst_batch = 0.0
+    moved = 0
+    air = [i for i, r in enumerate(batch) if r.get("bds") == "0,5"]
+    for k, i in enumerate(air):
+        fr, ref = frames[i], batch[i]
         n_air += 1
         fix = fixes[id(fr)]
         # pyModeS's own single-message decode of this frame, referenced to its batch result.
         own = pms.decode(fr.hex, reference=(ref["latitude"], ref["longitude"]))
         worst = max(worst, distance_m(fix.lat_deg, fix.lon_deg, own["latitude"],
                                       own["longitude"]))
+        # Batch mode writes the arriving frame's position into the pending opposite-format
+        # frame it pairs with: that row must be our fix for the arriving frame.
+        d = distance_m(fix.lat_deg, fix.lon_deg, ref["latitude"], ref["longitude"])
+        if d >= 1.0:
+            j = next(j for j in air[k + 1:]
+                     if batch[j]["cpr_format"] != ref["cpr_format"])
+            g = fixes[id(frames[j])]
+            d = distance_m(g.lat_deg, g.lon_deg, ref["latitude"], ref["longitude"])
+            moved += 1
+        worst_batch = max(worst_batch, d)
     assert n_air == 937
     assert len(fixes) == 937
     assert worst < 1.0
+    assert worst_batch < 1.0 and 0 < moved < n_air
     ac = table.get(0x406B90)
     assert ac is not None and ac.callsign == "EZY85MH" and ac.category == 0xA0
     assert ac.messages == 2000 and ac.rejected_positions == 0 and ac.flags == []
