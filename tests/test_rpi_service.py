@@ -78,7 +78,9 @@ def test_link_drops_and_comes_back_and_the_mission_is_restored(capture, tmp_path
         assert held and held[-1].command == MAV_CMD_NAV_LAND
         v1.stop()  # the autopilot goes away (reboot, cable)
         _wait(lambda: svc.health.link == "lost - retrying", 30, "the service to see the drop")
-        assert svc.record.link_drops == 1
+        # (At least one: a connection torn down mid-heartbeat may be seen to drop twice.)
+        drops = svc.record.link_drops
+        assert drops >= 1
         frames_before = svc.record.frames
         v2 = SimVehicle(f"tcpin:127.0.0.1:{port}", DEMO_ORIGIN.lat_deg, DEMO_ORIGIN.lon_deg, 0.0)
         v2.start()  # back, but with an empty mission, as after a reboot
@@ -87,6 +89,7 @@ def test_link_drops_and_comes_back_and_the_mission_is_restored(capture, tmp_path
         assert compare_missions(held, v2.mission, skip_home=True) == []
         assert any("uploading again" in e for e in svc.record.events)
         assert svc.record.frames >= frames_before  # ADS-B IN kept its traffic throughout
+        assert svc.record.link_drops == drops  # the link stayed up once back
         assert len(svc.table) == 2
     finally:
         svc.stop()
