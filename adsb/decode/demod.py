@@ -175,6 +175,26 @@ def _icao_known(keys, times, icao, t, ttl):
 
 
 @njit(cache=True)
+def _learn_icao(keys, times, msg, t_s):
+    # A clean DF11/17/18 teaches the ICAO filter (DF18 only for CF 0: an ICAO address).
+    if (msg[0] >> 3) == 18 and (msg[0] & 7) != 0:
+        return
+    aa = (int(msg[1]) << 16) | (int(msg[2]) << 8) | int(msg[3])
+    h = _icao_slot(keys, aa)
+    keys[h] = aa
+    times[h] = t_s
+
+
+@njit(cache=True)
+def _power_db(m, d0, d1):
+    # Signal level as the C receivers report it: mean power over the data samples, dBFS.
+    pw = 0.0
+    for k in range(d0, d1):
+        pw += float(m[k]) * float(m[k])
+    return 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
+
+
+@njit(cache=True)
 def _lookup(syns, syn):
     k = np.searchsorted(syns, np.uint32(syn))
     if k < syns.size and syns[k] == syn:
@@ -612,7 +632,7 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, 
     A's preamble may itself lie on the tail of an earlier frame: busy holds the start and
     end of the last frame output and the end of the one before; a preamble on the tail of
     either is judged as the scan judges such preambles. info receives (start, bits
-    flipped, level).
+    flipped).
     """
     msg = np.zeros(14, np.uint8)
     conf = np.zeros(112, np.float64)
@@ -678,7 +698,6 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, 
             out[:] = msg
             info[0] = t0
             info[1] = 0.0
-            info[2] = lev_a
             return S_CLEAN if df != 11 else S_CLEAN11
         # Flip candidates: erasures first, then by margin; never the DF bits.
         nc = 0
@@ -734,7 +753,6 @@ def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, 
         out[:] = msg
         info[0] = t0
         info[1] = float(nfix)
-        info[2] = lev_a
         return S_AP if ap else S_SOFT
     return S_NONE
 
@@ -806,7 +824,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
     tried_t0 = np.zeros(MAX_PHASES, np.float64)
     relaxed = np.zeros(MAX_PHASES, np.bool_)  # passed only with one pulse let off
     rec_msg = np.zeros(14, np.uint8)
-    rec_info = np.zeros(3, np.float64)
+    rec_info = np.zeros(2, np.float64)
     # The last frame output: a frame under this one's preamble may be it, read wrong.
     last_idx = -1
     last_end = carry[0]
@@ -1127,19 +1145,11 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             out_msg[k, :] = rec_msg
             out_pos[k] = ra
             out_fix[k] = int(rec_info[1])
-            d0 = int(ra + PREAMBLE_US * sp)
-            d1 = int(cur_t0)
-            pw = 0.0
-            for q in range(d0, d1):
-                pw += float(m[q]) * float(m[q])
-            out_rssi[k] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
+            out_rssi[k] = _power_db(m, int(ra + PREAMBLE_US * sp), int(cur_t0))
             if rec_info[1] > 0:
                 stats[2] += 1
-            if rs >= S_CLEAN11 and ((rec_msg[0] >> 3) != 18 or (rec_msg[0] & 7) == 0):
-                ra_aa = (int(rec_msg[1]) << 16) | (int(rec_msg[2]) << 8) | int(rec_msg[3])
-                h = _icao_slot(keys, ra_aa)
-                keys[h] = ra_aa
-                times[h] = t0_s + ra / rate_hz
+            if rs >= S_CLEAN11:
+                _learn_icao(keys, times, rec_msg, t0_s + ra / rate_hz)
             if same:
                 last_score = rs
                 break
@@ -1147,23 +1157,14 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             stats[1] += 1
             cur_t0 = ra
             cur_lev = _data_chips(c, m, ra + PREAMBLE_US * sp, sp, 16)[0]
-        # Clean DF11/17/18 teach the ICAO filter (DF18 only for CF 0: an ICAO address).
-        if best_score >= S_CLEAN11 and (df != 18 or (best[0] & 7) == 0):
-            aa = (int(best[1]) << 16) | (int(best[2]) << 8) | int(best[3])
-            h = _icao_slot(keys, aa)
-            keys[h] = aa
-            times[h] = t0_s + best_t0 / rate_hz
+        if best_score >= S_CLEAN11:
+            _learn_icao(keys, times, best, t0_s + best_t0 / rate_hz)
         if nout < maxout:
             out_msg[nout, :] = best
             out_pos[nout] = best_t0
             out_fix[nout] = best_fix
-            # Signal level as the C receivers report it: mean power over the data samples.
-            d0 = int(best_t0 + PREAMBLE_US * sp)
-            d1 = int(best_t0 + (PREAMBLE_US + nbits) * sp)
-            pw = 0.0
-            for k in range(d0, d1):
-                pw += float(m[k]) * float(m[k])
-            out_rssi[nout] = 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
+            out_rssi[nout] = _power_db(m, int(best_t0 + PREAMBLE_US * sp),
+                                       int(best_t0 + (PREAMBLE_US + nbits) * sp))
             last_idx = nout
             last_score = best_score
             prev_end = last_end
@@ -1247,12 +1248,7 @@ def sync_search(m, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, times
         if nout < maxout:
             out_msg[nout, :] = msg
             out_pos[nout] = float(p)
-            e0 = int(a)
-            e1 = int(a + nbits * sp)
-            pw = 0.0
-            for k in range(e0, e1):
-                pw += float(m[k]) * float(m[k])
-            out_rssi[nout] = 10.0 * math.log10(max(pw / max(e1 - e0, 1), 1e-12))
+            out_rssi[nout] = _power_db(m, int(a), int(a + nbits * sp))
             nout += 1
         p = int(a + nbits * sp) - int(PREAMBLE_US * sp)
     return nout
