@@ -620,6 +620,19 @@ TAIL_STARTS = 8  # best-ranked starts a tail recovery slices
 
 
 @njit(cache=True)
+def _lit_before(m, t0, sp, nl):
+    # A frame ending under the preamble at t0 fills half its chips just before it. Over
+    # the last 4 us the mean is ~0.7 noise means (as estimated) in noise alone and ~1.7
+    # over a 12 dB frame's data.
+    k0 = max(int(t0 - 4.0 * sp), 0)
+    k1 = int(t0)
+    tot = 0.0
+    for k in range(k0, k1):
+        tot += m[k]
+    return tot > 1.2 * nl * max(k1 - k0, 1)
+
+
+@njit(cache=True)
 def _recover_under(c, m, t0b, lev_b, sp, nl, pulse_to_gap, pulse_to_noise, isi, crc_table,
                    ebit112, ebit56, keys, times, t0_s, rate_hz, ttl, busy, out, info):
     """Find a frame A that ends under the preamble of frame B (start t0b), which the scan
@@ -1131,6 +1144,8 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
             if nout >= maxout or (last_end > cur_t0 and (last_score >= S_CLEAN11
                                                          or last_idx < 0)):
                 break
+            if not _lit_before(m, cur_t0, sp, nl):
+                break  # no frame's data just before this preamble: nothing ends under it
             rs = _recover_under(c, m, cur_t0, cur_lev, sp, nl, pulse_to_gap, pulse_to_noise,
                                 isi, crc_table, ebit112, ebit56, keys, times, t0_s, rate_hz, ttl,
                                 busy, rec_msg, rec_info)
