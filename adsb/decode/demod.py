@@ -907,22 +907,14 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
                 pmin = p2
             corr[ph] = pmean - g
             plev[ph] = pmean
-            if ph_tail and rank_data:
-                # The preamble is blurred by the frame before; rank phases by how cleanly
-                # the first data bits (after that frame) slice instead.
-                a = t0 + PREAMBLE_US * sp
-                fa = _cum(c, m, a)
-                q = 0.0
-                for _j in range(8):
-                    fm = _cum(c, m, a + half)
-                    fb = _cum(c, m, a + sp)
-                    q += abs((fm - fa) - (fb - fm))
-                    fa = fb
-                    a += sp
-                dcorr[ph] = q
+            dcorr[ph] = -1e30
             if pmin > pulse_to_gap * g and pmean > pulse_to_noise * nl:
                 okph[ph] = True
                 any_ok = True
+                if ph_tail and rank_data:
+                    # The preamble is blurred by the frame before; rank phases by how
+                    # cleanly the first data bits (after that frame) slice instead.
+                    dcorr[ph] = _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, 8)[1]
         if not any_ok:
             s += 1
             continue
