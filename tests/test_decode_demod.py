@@ -476,3 +476,20 @@ def test_coarse_phase_test_loses_no_frame() -> None:
         assert false == 0
     assert DemodParams().coarse > 0 and found["full"].sum() > 400
     assert (found["full"] & ~found["fast"]).sum() <= 2
+
+
+def test_feeding_after_flush_goes_on_with_the_sample_clock() -> None:
+    # A source that flushes at a pause and then resumes: the frames after the pause keep
+    # their true stream times.
+    rng = np.random.default_rng(46)
+    rate = 2.4e6
+    sent = [_frame17(rng, icao=0x400000 + k) for k in range(6)]
+    iq1, s1 = _burst_stream(sent[:3], rate, rng)
+    iq2, s2 = _burst_stream(sent[3:], rate, rng)
+    dec = Decoder(rate, "cu8")
+    got = dec.feed(to_bytes(iq1, "cu8")) + dec.flush()
+    got += dec.feed(to_bytes(iq2, "cu8")) + dec.flush()
+    assert [f.data for f in got] == sent
+    want = s1 + [iq1.size + x for x in s2]
+    for f, x in zip(got, want, strict=True):
+        assert abs(f.t_s * rate - x) < 1.5

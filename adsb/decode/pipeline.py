@@ -141,15 +141,21 @@ class Decoder:
         return frames
 
     def flush(self) -> list[Frame]:
-        """End of stream: scan what is left (padded) and report a partial sample."""
+        """End of stream: scan what is left (padded) and report a partial sample.
+
+        Feeding again afterwards starts a new stretch whose sample clock goes on from the
+        end of this one (a frame cut by the end is lost, not misdated)."""
         t = time.thread_time()
         if self._carry:
             self.stats.dropped_bytes += len(self._carry)
             self._carry = b""
         end = self._tail.size
+        end_abs = self._tail_abs + end
         buf = np.concatenate((self._tail, np.zeros(self._look, np.float32)))
         frames = self._scan(buf, end)
         self._tail = np.zeros(0, np.float32)
+        self._tail_abs = end_abs
+        self._next_abs = max(end_abs, 2)
         self.stats.cpu_s += time.thread_time() - t
         return frames
 
