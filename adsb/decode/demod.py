@@ -578,7 +578,15 @@ def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, isi, msg, conf, kin
             d_hi += max(0.0, min(p1, x + sp) - max(p0, x + half))
         dl = d_lo * lev_b > lim
         dh = d_hi * lev_b > lim
-        kind[j] = 2 if (dl and dh) else (0 if not (dl or dh) else (1 if dl else 3))
+        # 3 (second chip dirty) becomes 1 once read: the caller needs only one-chip/not.
+        if dl and dh:
+            kind[j] = 2
+        elif dl:
+            kind[j] = 1
+        elif dh:
+            kind[j] = 3
+        else:
+            kind[j] = 0
     for look in range(2):
         for j in range(nbits):
             lo = los[j]
