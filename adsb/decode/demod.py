@@ -628,6 +628,26 @@ TAIL_STARTS = 8  # best-ranked starts a tail recovery slices
 
 
 @njit(cache=True)
+def _tail_scan_from(m, t0, nbits, sp, nl):
+    """Where the scan must resume after the frame of nbits starting at t0.
+
+    A preamble may start in its last 8 us; that frame's data then begins within 8 us of
+    this one's end, where this one no longer is: if those samples are quiet (mean under
+    0.85 noise means as estimated; ~0.7 in noise alone, ~1.4 over an 8 dB frame), no
+    frame starts on the tail and the scan goes on from the end.
+    """
+    end = t0 + (PREAMBLE_US + nbits) * sp
+    k0 = int(end + 0.5 * sp)  # past the last pulse's decay
+    k1 = min(int(end + 9.0 * sp), m.size)
+    tot = 0.0
+    for k in range(k0, k1):
+        tot += m[k]
+    if k1 > k0 and tot < 0.85 * nl * (k1 - k0):
+        return end - 1.0
+    return end - PREAMBLE_US * sp
+
+
+@njit(cache=True)
 def _lit_before(m, t0, sp, nl):
     # A frame ending under the preamble at t0 fills half its chips just before it. Over
     # the last 4 us the mean is ~0.7 noise means (as estimated) in noise alone and ~1.7
@@ -1189,7 +1209,7 @@ def demodulate(m, start, stop, sp, noise, t0_s, rate_hz, params,
         if best_fix > 0:
             stats[2] += 1
         busy_end = best_t0 + (PREAMBLE_US + nbits) * sp
-        s = max(s + 1, int(best_t0 + nbits * sp))
+        s = max(s + 1, int(_tail_scan_from(m, best_t0, nbits, sp, nl)))
     carry[0] = last_end
     carry[1] = last_score
     return nout, s
