@@ -7,16 +7,18 @@ How it works (our own design; the ideas are those of dump1090-fa's demod_2400 an
   ("chip", 0.5 us) is then a window of 1.0 samples at 2.0 Msps, 1.2 at 2.4 Msps, 4.0 at
   8 Msps: the same code works at every rate, and the frame start can be placed at any
   sub-sample phase. This is the rate-independent form of dump1090-fa's phase correlators.
-* Stage 1, per sample: the four preamble pulses must each be above a multiple of the
-  adaptive noise floor (a sliding minimum of block means). Cheap; most samples fail the
-  first comparison.
-* Stage 2, per candidate: the preamble is correlated at several sub-sample phases over
-  +-1 sample; phases whose pulses stand out from the preamble's quiet parts are kept, the
-  best few are sliced into 112 bits (first chip > second chip), and each is scored by
-  CRC: clean, 1-bit repaired (2-bit if asked), or an address/parity frame whose address
-  the recent-ICAO table knows. The best-scoring phase wins.
+* Stage 1, per sample: the four preamble pulses must clear a multiple of the adaptive
+  noise floor (per 1024-sample block, the Rayleigh mean implied by its 20th percentile,
+  averaged over +-4 blocks). Cheap; most samples fail the first comparison.
+* Stage 2, per candidate: the preamble is correlated at 32 sub-sample phases over
+  [-1, +2) samples (a quarter of them first, with eased thresholds, since most candidates
+  are noise); phases whose pulses stand out from the preamble's quiet parts are kept, the
+  best few are sliced into 112 bits (first chip > second chip, then with the neighbours'
+  spill taken off), and each is scored by CRC: clean, 1-bit repaired (2-bit if asked), or
+  an address/parity frame whose address the recent-ICAO table knows. The best-scoring
+  phase wins.
 * A decoded frame's span is skipped, less its last 8 us, where a following frame's
-  preamble may start.
+  preamble may start; those 8 us are skipped too when nothing follows the frame's end.
 * Overlap: when a frame B is decoded, a frame A that ends under B's preamble is looked
   for with B's pulses known (_recover_under): A's chips under B's pulses are ignored and
   such bits are read from their clean chip, so A survives a stronger B.
