@@ -21,3 +21,14 @@ def two_cells():
                             np.array([390.0, 100, 30]), params, np.random.default_rng(1))
     assert route.cells == [1, 2]
     return air, params, route
+
+
+@pytest.fixture(scope="module")
+def three_by_two():
+    """A 3x2 airspace with no buildings and the route planned corner to corner, 1, 2, 3, 6."""
+    air = Airspace(Box((0.0, 0.0, 0.0), (600.0, 400.0, 100.0)), (3, 2, 1))
+    params = PlannerParams()
+    start, goal = np.array([20.0, 20.0, 30.0]), np.array([580.0, 380.0, 30.0])
+    route, _ = plan_initial(air, np.zeros(6, int), start, goal, params,
+                            np.random.default_rng(1))
+    return air, params, route, goal

@@ -6,12 +6,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from planner.airspace import Airspace
 from planner.attraction import horizontal_turns_deg
 from planner.collision import path_is_clear
 from planner.geometry import Box
 from planner.params import PlannerParams
-from rpi.flight import _usable_sudden, avoid, plan_initial, window_reroute
+from rpi.flight import _usable_sudden, avoid, window_reroute
 
 LIMIT = PlannerParams().max_turn_deg + 1e-6
 
@@ -26,13 +25,9 @@ def _junction_turns(route) -> list[float]:
 
 
 @pytest.fixture(scope="module")
-def cell_two_fills_up():
+def cell_two_fills_up(three_by_two):
     """A 3x2 route 1, 2, 3, 6 and counts that make SSP's window leave cell 2 out."""
-    air = Airspace(Box((0.0, 0.0, 0.0), (600.0, 400.0, 100.0)), (3, 2, 1))
-    params = PlannerParams()
-    start, goal = np.array([20.0, 20.0, 30.0]), np.array([580.0, 380.0, 30.0])
-    route, _ = plan_initial(air, np.zeros(6, int), start, goal, params,
-                            np.random.default_rng(1))
+    air, params, route, goal = three_by_two
     counts = np.zeros(6, int)
     counts[2 - 1] = 4
     return air, params, route, goal, counts

@@ -17,14 +17,12 @@ from pymavlink.dialects.v20 import ardupilotmega as mav2
 
 from mavlink_bridge.mission_client import compare_missions
 from mavlink_bridge.sim_vehicle import SimVehicle
-from planner.airspace import Airspace
 from planner.collision import path_is_clear
 from planner.geometry import Box
-from planner.params import PlannerParams
 from rpi.adsb_in import AdsbIn
 from rpi.config import RadioConfig, parse_config
 from rpi.demo import free_port, synthesise_capture
-from rpi.flight import avoid, plan_initial, route_mission
+from rpi.flight import avoid, route_mission
 from rpi.ownship import ownstate_from_global_position
 from rpi.scenario import DEMO_ORIGIN, demo_traffic
 from rpi.service import Service
@@ -218,14 +216,10 @@ def test_toml_helper_round_trips():
     assert tomllib.loads(_toml(doc)) == doc
 
 
-def test_ssp_window_reroutes_the_tail_when_a_cell_fills_up():
+def test_ssp_window_reroutes_the_tail_when_a_cell_fills_up(three_by_two):
     from rpi.flight import window_reroute
 
-    air = Airspace(Box((0.0, 0.0, 0.0), (600.0, 400.0, 100.0)), (3, 2, 1))
-    params = PlannerParams()
-    start, goal = np.array([20.0, 20.0, 30.0]), np.array([580.0, 380.0, 30.0])
-    route, _ = plan_initial(air, np.zeros(6, int), start, goal, params,
-                            np.random.default_rng(1))
+    air, params, route, goal = three_by_two
     assert route.cells == [1, 2, 3, 6]  # ties go x first
     counts = np.zeros(6, int)
     assert window_reroute(route, air, 1, counts, goal, params, np.random.default_rng(2)) is None
