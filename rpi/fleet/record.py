@@ -1,0 +1,136 @@
+"""What a fleet run records, sampled in sim time, for the report and its figures.
+
+The runner fills a `FleetRecord` (one per run: one receiver set-up, window on or off); the
+report (`rpi.fleet.report`) and the plots (`rpi.plots`) read it. Memory grows with the number
+of UAVs times the samples taken (1 Hz by default), never with the I/Q rendered.
+
+Positions are local ENU metres of the run's airspace; rows of UAVs that are not flying
+(not yet taken off, or landed) are NaN.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Conflict:
+    """Two UAVs closer than the margin at one sample."""
+
+    t_s: float
+    uav_a: int
+    uav_b: int
+    distance_m: float
+
+
+@dataclass
+class UavTrack:
+    """One UAV's plans and flight."""
+
+    icao: int
+    start_m: np.ndarray
+    goal_m: np.ndarray
+    takeoff_s: float
+    planned_m: np.ndarray | None = None  # (k, 3) the route uploaded first
+    # (t_s, (k, 3)) each in-flight update
+    replans: list[tuple[float, np.ndarray]] = field(default_factory=list)
+    flown_t_s: list[float] = field(default_factory=list)
+    flown_m: list[tuple[float, float, float]] = field(default_factory=list)
+    landed_s: float | None = None
+
+
+@dataclass
+class Squitters:
+    """One receiver mode's tally: squitters that reached its antennas, and those decoded."""
+
+    heard: int = 0
+    decoded: int = 0
+
+    @property
+    def decoded_share(self) -> float:
+        return self.decoded / self.heard if self.heard else float("nan")
+
+
+class FleetRecord:
+    """Samples of one run. `tick` once a sample interval, `planned`/`landed` as they happen."""
+
+    def __init__(self, *, icaos: list[int], starts_m: np.ndarray, goals_m: np.ndarray,
+                 takeoffs_s: np.ndarray, n_cells: int, margin_m: float, window: bool,
+                 modes: tuple[str, ...]) -> None:
+        if not (len(icaos) == len(starts_m) == len(goals_m) == len(takeoffs_s)):
+            raise ValueError("icaos, starts_m, goals_m, takeoffs_s: need one entry per UAV")
+        self.n_cells = n_cells
+        self.margin_m = margin_m
+        self.window = window
+        self.modes = modes
+        self.uavs = [UavTrack(int(c), np.asarray(s, float), np.asarray(g, float), float(t))
+                     for c, s, g, t in zip(icaos, starts_m, goals_m, takeoffs_s, strict=True)]
+        self.t_s: list[float] = []
+        self.true_max: list[int] = []  # max UAVs in any cell, from the true positions
+        self.decoded_max: dict[str, list[float]] = {m: [] for m in modes}
+        self.picture_error_m: dict[str, list[float]] = {m: [] for m in modes}  # medians per tick
+        self.squitters: dict[str, Squitters] = {m: Squitters() for m in modes}
+        self.min_separation_m = float("inf")
+        self.min_separation_at: tuple[float, int, int] | None = None
+        self.conflicts: list[Conflict] = []
+        self.wall_s = 0.0  # set by the runner at the end
+        self.sim_s = 0.0
+
+    def planned(self, uav: int, t_s: float, waypoints_m: np.ndarray, *, replan: bool) -> None:
+        """A route uploaded: the first one, or an in-flight update."""
+        wp = np.array(waypoints_m, float)
+        if replan:
+            self.uavs[uav].replans.append((t_s, wp))
+        else:
+            self.uavs[uav].planned_m = wp
+
+    def landed(self, uav: int, t_s: float) -> None:
+        if self.uavs[uav].landed_s is None:
+            self.uavs[uav].landed_s = t_s
+
+    def tick(self, t_s: float, *, true_pos_m: np.ndarray, true_counts: np.ndarray,
+             decoded_counts: dict[str, np.ndarray], picture_errors_m: dict[str, np.ndarray]
+             ) -> None:
+        """One sample.
+
+        true_pos_m: (N, 3), NaN rows for UAVs not flying. true_counts: (n_cells,) UAVs in each
+        cell from the truth. decoded_counts[mode]: the counts the UAVs plan with, (n_cells,)
+        for `ground` (the broadcast) or (N, n_cells) for `onboard` (each UAV's own picture;
+        NaN rows for UAVs not flying). picture_errors_m[mode]: the horizontal errors of every
+        position in that mode's pictures against the truth at t_s.
+        """
+        self.t_s.append(t_s)
+        self.true_max.append(int(np.max(true_counts)) if len(true_counts) else 0)
+        for m in self.modes:
+            c = np.asarray(decoded_counts[m], float)
+            if c.ndim == 2:  # one row per UAV: the largest count any flying UAV plans with
+                rows = c[~np.isnan(c).all(axis=1)] if len(c) else c
+                self.decoded_max[m].append(float(np.max(rows)) if rows.size else 0.0)
+            else:
+                self.decoded_max[m].append(float(np.max(c)) if c.size else 0.0)
+            e = np.asarray(picture_errors_m[m], float)
+            self.picture_error_m[m].append(float(np.median(e)) if e.size else float("nan"))
+        flying = ~np.isnan(true_pos_m).any(axis=1)
+        for i in np.flatnonzero(flying):
+            p = true_pos_m[i]
+            self.uavs[i].flown_t_s.append(t_s)
+            self.uavs[i].flown_m.append((float(p[0]), float(p[1]), float(p[2])))
+        self._separation(t_s, true_pos_m, flying)
+
+    def _separation(self, t_s: float, pos_m: np.ndarray, flying: np.ndarray) -> None:
+        idx = np.flatnonzero(flying)
+        if len(idx) < 2:
+            return
+        p = pos_m[idx]
+        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
+        iu = np.triu_indices(len(idx), 1)
+        k = int(np.argmin(d[iu]))
+        dmin = float(d[iu][k])
+        if dmin < self.min_separation_m:
+            self.min_separation_m = dmin
+            self.min_separation_at = (t_s, int(idx[iu[0][k]]), int(idx[iu[1][k]]))
+        for a, b in zip(iu[0], iu[1], strict=True):
+            if d[a, b] < self.margin_m:
+                self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(d[a, b])))
