@@ -55,8 +55,8 @@ from rpi.flight import (
     window_reroute,
 )
 from rpi.ownship import OwnshipOut, ownstate_from_global_position
-from rpi.ports import check_ports
-from rpi.preflight import busy_ports, path_problems, planner_problem
+from rpi.ports import busy_ports, check_ports
+from rpi.preflight import path_problems, planner_problem
 from rpi.progress import FlightProgress, ReplanMemory
 from rpi.status import Health, StatusLine
 from rpi.view import traffic_obstacles, uav_counts
@@ -733,8 +733,8 @@ def run_service(cfg: BridgeConfig, check_only: bool = False) -> int:
     if problems:
         raise ConfigError(problems)
     if check_only:
-        check_ports(cfg)  # the readsb-style output ports, with their own message
-        busy = busy_ports(cfg)  # every other socket it binds
+        check_ports(cfg)  # a held output port: one line that names readsb's defaults
+        busy = busy_ports(cfg)  # every socket it binds
         if busy:
             raise ConfigError(busy)
         print(f"configuration OK: {len(air.static)} buildings in the airspace, radio "
