@@ -194,3 +194,30 @@ class AdsbIn:
         for f in frames:
             self.stats.accepted += 1
             yield f
+
+
+class PushedFrames(AdsbIn):
+    """A frame source fed by the caller (`push`): a simulated antenna whose decoder runs
+    elsewhere (the fleet's shared channel). Nothing to open; the service drains it as any."""
+
+    def __init__(self, radio: RadioConfig, max_queue: int = 100_000) -> None:
+        super().__init__(radio, max_queue)
+        self.state = "ok"
+
+    def open(self) -> AdsbIn:
+        return self
+
+    def start(self) -> AdsbIn:
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+
+    def push(self, frames: Iterable[Frame]) -> None:
+        """Frames decoded for this receiver (from any thread)."""
+        for f in frames:
+            self.stats.accepted += 1
+            try:
+                self.frames.put_nowait(f)
+            except queue.Full:
+                self.dropped_frames += 1

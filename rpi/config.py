@@ -132,6 +132,7 @@ class MissionConfig:
     autostart: bool = False  # arm, set AUTO and start once the mission is up
     plan_after_s: float = 10.0  # listen this long before the first plan (fast file: its end)
     replan_min_interval_s: float = 2.0  # traffic moves every second; do not chase each update
+    window: bool = True  # SSP's sliding window on each cell entry; false: the take-off route
 
 
 @dataclass(frozen=True)
@@ -468,6 +469,7 @@ def parse_config(doc: dict[str, Any], base: Path | None = None) -> BridgeConfig:
         plan_after_s=mi.number("plan_after_s", MissionConfig.plan_after_s, 0, 3600),
         replan_min_interval_s=mi.number("replan_min_interval_s",
                                         MissionConfig.replan_min_interval_s, 0, 3600),
+        window=mi.boolean("window", MissionConfig.window),
     )
     for name in ("start_m", "goal_m"):
         p = getattr(mission, name)

@@ -11,7 +11,7 @@ import math
 import queue
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
@@ -88,8 +88,12 @@ class OwnshipOut:
     """Feeds own-ship states through the DO-260B scheduler to the configured sink, in a thread."""
 
     def __init__(self, cfg: OwnshipConfig, rng: np.random.Generator,
-                 stdout: IO[bytes] | None = None) -> None:
+                 stdout: IO[bytes] | None = None,
+                 on_frame: Callable[[ScheduledFrame], None] | None = None) -> None:
+        """on_frame: every scheduled frame goes to it instead of the configured sink (a
+        simulated channel's transmitter; called from the sink's thread)."""
         self.cfg = cfg
+        self._on_frame = on_frame
         self.rng = rng
         self.stats = OwnshipStats()
         self._stdout = stdout
@@ -107,12 +111,17 @@ class OwnshipOut:
 
     @property
     def enabled(self) -> bool:
-        """False for sink "none"."""
-        return self.cfg.sink != "none"
+        """False for sink "none" (unless frames go to on_frame)."""
+        return self.cfg.sink != "none" or self._on_frame is not None
 
     def start(self) -> OwnshipOut:
         """Open the sink (a TCP port binds now, so a clash is a start-up error) and start."""
         if not self.enabled:
+            return self
+        if self._on_frame is not None:
+            self._thread = threading.Thread(target=self._run_callback, name="adsb-out-ownship",
+                                            daemon=True)
+            self._thread.start()
             return self
         if self.cfg.sink in ("tcp-avr", "tcp-beast"):
             avr = self.cfg.port if self.cfg.sink == "tcp-avr" else None
@@ -202,6 +211,15 @@ class OwnshipOut:
         except Exception as e:  # a sink failure must not take the service down
             self.stats.last_error = str(e)
             log.error("ADS-B OUT sink %s stopped: %s", self.cfg.sink, e)
+
+    def _run_callback(self) -> None:
+        assert self._on_frame is not None
+        try:
+            for f in self._frames():
+                self._on_frame(f)
+        except Exception as e:  # a sink failure must not take the service down
+            self.stats.last_error = str(e)
+            log.error("ADS-B OUT frame sink stopped: %s", e)
 
     def _run_avr_file(self, path: Path) -> None:
         # Line-buffered append: a reader (tail -f) sees each frame as it is scheduled.

@@ -21,6 +21,7 @@ import numpy as np
 from pymavlink.dialects.v20.ardupilotmega import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE
 
 from adsb.decode.track import TrafficTable
+from adsb.encode.schedule import ScheduledFrame
 from adsb.net.http import HttpServer
 from adsb.net.server import OutputServers
 from mavlink_bridge.adsb_vehicle import AdsbForwarder
@@ -134,8 +135,18 @@ class Service:
                  exit_when_done: bool = False,
                  on_tick: Callable[[Service], None] | None = None,
                  on_event: Callable[[str], None] | None = None,
-                 http: HttpServer | None = None) -> None:
+                 http: HttpServer | None = None,
+                 clock: Callable[[], float] | None = None,
+                 adsb_in: AdsbIn | None = None,
+                 ownship_sink: Callable[[ScheduledFrame], None] | None = None) -> None:
+        """clock: a simulation's clock in seconds (the fleet's), for the traffic clock, the
+        own-ship states' times and every interval the service waits; default the wall clock.
+        adsb_in: a frame source other than the configured radio (the fleet pushes what a
+        simulated antenna decoded). ownship_sink: where the own-ship frames go instead of the
+        configured sink (the fleet's shared channel)."""
         self.cfg = cfg
+        self._clock = clock
+        self._mono: Callable[[], float] = clock if clock is not None else time.monotonic
         self.params = PlannerParams.from_dict(cfg.planner)
         self.static = load_static(cfg) if static is None else static
         self.airspace = make_airspace(cfg, self.static)
@@ -148,12 +159,12 @@ class Service:
         self.on_tick = on_tick
         self.on_event = on_event
         self.table = TrafficTable(a.origin_lat_deg, a.origin_lon_deg)
-        self.adsb_in = AdsbIn(cfg.radio)
+        self.adsb_in = adsb_in if adsb_in is not None else AdsbIn(cfg.radio)
         self.outputs: OutputServers | None = None
         self._http = http  # the caller's HTTP server (the demo's), used instead of json_port
         self.live_map: LiveMap | None = None
         self.broadcast: BroadcastReceiver | None = None
-        self.ownship = OwnshipOut(cfg.ownship, self._rng("ownship"))
+        self.ownship = OwnshipOut(cfg.ownship, self._rng("ownship"), on_frame=ownship_sink)
         self.link: MavLink | None = None
         self.missions: MissionClient | None = None
         self.readiness: ReadinessMonitor | None = None  # the autopilot's readiness and texts
@@ -168,7 +179,7 @@ class Service:
         self.broadcast_counts: dict[str, int] = {}
         self._flight_seen = False  # MISSION_CURRENT said ACTIVE since our start
         self._stop = threading.Event()
-        self._t_start = time.monotonic()
+        self._t_start = self._mono()
         self._traffic_now = 0.0
         self._last_expire = 0.0
         self._link_was_up = False
@@ -254,7 +265,7 @@ class Service:
             self.close()
             raise ServiceError(f"mavlink.connection: {e}") from None
         self.adsb_in.start()
-        self._t_start = time.monotonic()
+        self._t_start = self._mono()
         self.event(f"started: radio {self.cfg.radio.source}, MAVLink {m.connection}, "
                    f"{len(self.airspace.static)} buildings")
         if self.live_map is not None and self._http is None and self.outputs.http is not None:
@@ -327,7 +338,10 @@ class Service:
     # ---- one step -----------------------------------------------------------------------
 
     def now_s(self) -> float:
-        """The traffic clock: the recording's time for a replay, else the wall clock."""
+        """The traffic clock: the simulation's clock when given, the recording's time for a
+        replay, else the wall clock."""
+        if self._clock is not None:
+            return self._clock()
         if self.cfg.radio.source == "file":
             return self._traffic_now
         return time.time()
@@ -422,9 +436,11 @@ class Service:
             if not self.uploaded:
                 route, layout = None, None
             if kind == "GLOBAL_POSITION_INT":
-                t = time.monotonic() - self._t_start
+                t = self._mono() - self._t_start
+                # On a shared simulated channel every transmitter keeps the one clock.
+                ship_t = self._clock() if self._clock is not None else t
                 self.ownship.update(ownstate_from_global_position(
-                    msg, self.cfg.ownship.icao, self.cfg.ownship.callsign, t))
+                    msg, self.cfg.ownship.icao, self.cfg.ownship.callsign, ship_t))
                 lla = [msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0]
                 self.vehicle_m = geodetic_to_enu(lla, self.origin)[0]
                 if self.started:
@@ -460,7 +476,7 @@ class Service:
     def _goal_reached(self) -> None:
         if not self.record.goal_reached:
             self.record.goal_reached = True
-            self.record.goal_s = time.monotonic()
+            self.record.goal_s = self._mono()
             self.event("goal reached")
 
     def _mission_complete(self) -> None:
@@ -489,7 +505,7 @@ class Service:
         replayed as fast as it decodes is heard to its end first (radio.realtime = false)."""
         if self.cfg.radio.source == "file" and not self.cfg.radio.realtime:
             return self.adsb_in.eof.is_set() and self.adsb_in.frames.empty()
-        return time.monotonic() - self._t_start >= self.cfg.mission.plan_after_s
+        return self._mono() - self._t_start >= self.cfg.mission.plan_after_s
 
     def _fly(self) -> None:
         if self.done:
@@ -639,20 +655,20 @@ class Service:
             self.health.plan = f"waiting to arm: {self._starter.reason}"
             return
         self.flight.started_flying()
-        self.record.started_s = time.monotonic()
+        self.record.started_s = self._mono()
         self.event("armed, AUTO, mission started")
 
     def _watch_route(self) -> None:
         """On entering a cell, let SSP's sliding window re-route; then bend the route around
         every sudden obstacle that blocks the rest of it; update the mission if either did."""
         assert self.flight.route is not None
-        now = time.monotonic()
+        now = self._mono()
         if now - self.replan_memory.last_s < self.cfg.mission.replan_min_interval_s:
             return
         route = self.flight.route
         infos: list[ReplanInfo] = []
         cell = route.cell_at(self.next_index)
-        if cell != self.replan_memory.cell_seen:
+        if cell != self.replan_memory.cell_seen and self.cfg.mission.window:
             self.replan_memory.cell_seen = cell
             rerouted = window_reroute(route, self.airspace, self.next_index, self.counts(),
                                       np.asarray(self.cfg.mission.goal_m), self.params,

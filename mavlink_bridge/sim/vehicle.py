@@ -91,6 +91,7 @@ class SimVehicle:
         adsb_out: AdsbOut | None = None,
         rates_hz: dict[str, float] | None = None,
         ready_after_s: float = DEFAULT_READY_AFTER_S,
+        tick_s: float = TICK_S,
     ) -> None:
         if not math.isfinite(speedup) or not 0.01 <= speedup <= 1000:
             raise ValueError(f"speedup={speedup!r}: must be within 0.01..1000")
@@ -100,6 +101,9 @@ class SimVehicle:
             raise ValueError(f"component_id={component_id}: must be 1..255")
         if flavor not in ("ardupilot", "px4"):
             raise ValueError(f"flavor={flavor!r}: must be 'ardupilot' or 'px4'")
+        if not (math.isfinite(tick_s) and 0.001 <= tick_s <= 1.0):
+            raise ValueError(f"tick_s={tick_s!r}: must be within 0.001..1")
+        self.tick_s = float(tick_s)  # wall seconds between simulation steps (TICK_S default)
         home = Origin(home_lat_deg, home_lon_deg, home_alt_m)  # validates the numbers
         self.listen = listen
         self.system_id = system_id
@@ -248,7 +252,7 @@ class SimVehicle:
         try:
             while not self._stop.is_set():
                 now = time.monotonic()
-                msgs = self._transport.poll(max(0.0, min(next_tick - now, TICK_S)))
+                msgs = self._transport.poll(max(0.0, min(next_tick - now, self.tick_s)))
                 for msg in msgs:
                     self._handle(msg)
                 if msgs:
@@ -258,7 +262,7 @@ class SimVehicle:
                 if now >= next_tick:
                     dt = min(now - last, 0.5)  # a stalled host must not teleport the vehicle
                     last = now
-                    next_tick = now + TICK_S
+                    next_tick = now + self.tick_s
                     with self._state_lock:
                         self.autopilot.step(dt * self.speedup)
                         self._snapshot = self.autopilot.snapshot()
@@ -526,7 +530,7 @@ class SimVehicle:
         elif interval_us < 0:
             interval = 0.0
         else:
-            interval = max(interval_us * 1e-6, TICK_S)
+            interval = max(interval_us * 1e-6, self.tick_s)
         self._streams[name] = _Stream(name, interval)
         self._due[name] = 0.0
 
@@ -535,7 +539,7 @@ class SimVehicle:
         if not msg.start_stop or rate <= 0:
             return  # keep streaming: other ground stations on this port still listen
         for name in ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "ATTITUDE", "VFR_HUD"):
-            self._streams[name] = _Stream(name, max(1.0 / rate, TICK_S))
+            self._streams[name] = _Stream(name, max(1.0 / rate, self.tick_s))
 
     # ---- ADS-B IN (what ArduPilot's AP_ADSB does with ADSB_VEHICLE) ---------------------
 
