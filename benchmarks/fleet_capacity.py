@@ -39,15 +39,12 @@ from adsb.decode.track import TrafficTable
 from adsb.encode.schedule import schedule
 from adsb.types import OwnState
 from adsb.units import M_PER_FT, MPS_PER_KT
-from mavlink_bridge.geo import Origin, enu_to_geodetic, geodetic_to_enu
+from mavlink_bridge.geo import enu_to_geodetic, geodetic_to_enu
+from rpi.fleet.node import SPEED_M_S
+from rpi.fleet.scenario import CARRIER_SPREAD_HZ, GROUND_M, ORIGIN
 
 ROOT = Path(__file__).resolve().parents[1]
-ORIGIN = Origin(52.3560, 4.9520, 0.0)
 SIZE_M = np.array([1000.0, 1000.0, 250.0])
-SPEED_M_S = 5.0
-# A rooftop antenna 200 m outside the airspace's south edge: every UAV 200-1400 m away, so
-# none overloads it (a receiver under the fleet would be blinded by the UAVs passing over it).
-GROUND_M = (500.0, -200.0, 10.0)
 WARMUP_S = 3.0
 FRESH_S = 2.0
 
@@ -68,7 +65,7 @@ class Fleet:
         heading = rng.uniform(0, 2 * np.pi, n)
         vel = SPEED_M_S * np.column_stack([np.sin(heading), np.cos(heading), np.zeros(n)])
         icao = rng.choice(np.arange(0xA00000, 0xAFFFFF), n, replace=False)
-        return cls(pos, vel, icao, rng.uniform(-100e3, 100e3, n))
+        return cls(pos, vel, icao, rng.uniform(-CARRIER_SPREAD_HZ, CARRIER_SPREAD_HZ, n))
 
     def at(self, t_s: float) -> np.ndarray:
         """Positions at t_s (>= the current time), bouncing off the walls."""

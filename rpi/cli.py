@@ -49,6 +49,7 @@ def build_parser() -> argparse.ArgumentParser:
     from planner import cli as planner_cli
     from rpi import commands as rpi_commands
     from rpi import warmup
+    from rpi.fleet import cli as fleet_cli
 
     parser = OneLineParser(
         prog="adsb-bridge",
@@ -56,7 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in (encode_cli, decode_cli, planner_cli, mavlink_cli, rpi_commands, warmup):
+    for module in (encode_cli, decode_cli, planner_cli, mavlink_cli, rpi_commands, fleet_cli,
+                   warmup):
         module.register(sub)
     return parser
 

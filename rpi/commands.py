@@ -85,8 +85,6 @@ def _demo(args: argparse.Namespace) -> int:
 
 def _demo_problem(args: argparse.Namespace) -> str | None:
     """The first demo option out of its range (NaN included), or None."""
-    import os
-
     from mavlink_bridge.limits import MAX_SPEEDUP
     from rpi.limits import MAX_CAPTURE_S
 
@@ -96,12 +94,20 @@ def _demo_problem(args: argparse.Namespace) -> str | None:
         return f"--speedup: must be > 0 and <= {MAX_SPEEDUP:g}, got {args.speedup}"
     if not 0 < args.capture_s <= MAX_CAPTURE_S:
         return f"--capture-s: must be > 0 and <= {MAX_CAPTURE_S:g} s, got {args.capture_s}"
-    out = Path(args.out)
+    return out_dir_problem(Path(args.out))
+
+
+def out_dir_problem(out: Path) -> str | None:
+    """Why --out cannot be the output folder (not a folder, no permission), or None."""
+    import os
+
     if out.exists() and not out.is_dir():
         return f"--out: {out} is not a folder"
     parent = out if out.exists() else out.parent
     while not parent.exists() and parent != parent.parent:
-        parent = parent.parent  # the demo creates the missing folders
+        parent = parent.parent  # the missing folders are created
+    if not parent.is_dir():
+        return f"--out: {parent} is not a folder"
     if not os.access(parent, os.W_OK | os.X_OK):
         return f"--out: no permission to write in {parent}"
     return None

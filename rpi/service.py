@@ -185,6 +185,7 @@ class Service:
         self._link_was_up = False
         self._link_retry_at = 0.0
         self.replan_memory = ReplanMemory()
+        self.tick_s = TICK_S  # wall seconds between passes of run()'s loop
 
     # The flight's progress, read-only (FlightProgress changes it through its transitions).
     @property
@@ -325,7 +326,7 @@ class Service:
                 self.step()
                 if self.exit_when_done and self.done:
                     break
-                self._stop.wait(max(0.0, TICK_S - (time.monotonic() - t)))
+                self._stop.wait(max(0.0, self.tick_s - (time.monotonic() - t)))
             if self._stop.is_set():
                 self.event("stopping (signal)")
         finally:

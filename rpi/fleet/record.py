@@ -119,6 +119,12 @@ class FleetRecord:
             self.uavs[i].flown_m.append((float(p[0]), float(p[1]), float(p[2])))
         self._separation(t_s, true_pos_m, flying)
 
+    def check_separation(self, t_s: float, true_pos_m: np.ndarray) -> None:
+        """Separation only, between samples (the runner checks it more often than it ticks,
+        so a close pass between two samples is not missed). NaN rows: not flying."""
+        pos = np.asarray(true_pos_m, float)
+        self._separation(t_s, pos, ~np.isnan(pos).any(axis=1))
+
     def _separation(self, t_s: float, pos_m: np.ndarray, flying: np.ndarray) -> None:
         idx = np.flatnonzero(flying)
         if len(idx) < 2:
@@ -126,11 +132,13 @@ class FleetRecord:
         p = pos_m[idx]
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
         iu = np.triu_indices(len(idx), 1)
-        k = int(np.argmin(d[iu]))
-        dmin = float(d[iu][k])
+        du = d[iu]
+        k = int(np.argmin(du))
+        dmin = float(du[k])
         if dmin < self.min_separation_m:
             self.min_separation_m = dmin
             self.min_separation_at = (t_s, int(idx[iu[0][k]]), int(idx[iu[1][k]]))
-        for a, b in zip(iu[0], iu[1], strict=True):
-            if d[a, b] < self.margin_m:
-                self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(d[a, b])))
+        # Only the pairs under the margin are visited (the runner checks many times a second).
+        for j in np.flatnonzero(du < self.margin_m):
+            a, b = iu[0][j], iu[1][j]
+            self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(du[j])))

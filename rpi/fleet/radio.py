@@ -1,0 +1,150 @@
+"""The fleet's radio side: every UAV's ADS-B OUT onto the shared channel, and the receivers.
+
+Transmitters: each service's own-ship frames (its DO-260B schedule of its own telemetry) come
+in from its sink thread; each becomes a `Burst` at the vehicle's true position at the frame's
+send time (interpolated from the positions the fleet samples), with the UAV's carrier offset
+and a random phase. Receivers: the ground station's antenna (GROUND_M) and, onboard, one on
+each UAV that moves with it and is blanked while its own transmitter sends
+(adsb.channel.Receiver renders the stretches with signal as cu8 I/Q and demodulates them).
+"""
+
+from __future__ import annotations
+
+import socket
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from adsb.channel import Burst, LinkBudget, Receiver
+from adsb.decode.track import TrafficTable
+from adsb.encode.schedule import ScheduledFrame
+from adsb.types import Frame
+from planner.airspace import Airspace
+from rpi.broadcast import encode_broadcast
+from rpi.fleet.scenario import GROUND_M, ORIGIN, FleetScenario
+from rpi.view import aircraft_enu, uav_counts
+
+DEFAULT_BUDGET = LinkBudget()
+
+
+class Tracks:
+    """The recent true positions of every UAV, sampled by the fleet loop."""
+
+    def __init__(self, n: int, history_s: float = 5.0) -> None:
+        self.history_s = history_s  # true positions kept per UAV, to place its bursts
+        self._t: list[deque[float]] = [deque() for _ in range(n)]
+        self._p: list[deque[np.ndarray]] = [deque() for _ in range(n)]
+
+    def add(self, t_s: float, pos_m: np.ndarray) -> None:
+        for i, p in enumerate(pos_m):
+            if np.isnan(p).any():
+                continue
+            self._t[i].append(t_s)
+            self._p[i].append(p.copy())
+            while self._t[i] and self._t[i][0] < t_s - self.history_s:
+                self._t[i].popleft()
+                self._p[i].popleft()
+
+    def at(self, i: int, t_s: float) -> np.ndarray | None:
+        """UAV i's position at t_s (interpolated; held at the ends), None before any sample."""
+        ts = self._t[i]
+        if not ts:
+            return None
+        t = np.fromiter(ts, float, len(ts))
+        p = np.array(self._p[i])
+        return np.array([np.interp(t_s, t, p[:, a]) for a in range(3)])
+
+
+@dataclass
+class Transmitters:
+    """Frames handed over by the services' sink threads, turned into bursts by the loop."""
+
+    scn: FleetScenario
+    rng: np.random.Generator
+    inbox: deque[tuple[int, ScheduledFrame]] = field(default_factory=deque)
+    sent: int = 0
+    late: int = 0  # frames that came after the channel had already been decoded past them
+
+    def put(self, k: int, f: ScheduledFrame) -> None:
+        """From any thread (deque.append is atomic)."""
+        self.inbox.append((k, f))
+
+    def bursts(self, tracks: Tracks, horizon_s: float) -> list[Burst]:
+        """Every frame handed over so far, as bursts in time order."""
+        out = []
+        while self.inbox:
+            k, f = self.inbox.popleft()
+            p = tracks.at(k, f.t_s)
+            if p is None:
+                continue  # no position yet: the vehicle was not sampled (cannot happen late)
+            if f.t_s < horizon_s:
+                self.late += 1
+            self.sent += 1
+            out.append(Burst(f.t_s, f.data, f.icao, (float(p[0]), float(p[1]), float(p[2])),
+                             float(self.scn.offsets_hz[k]),
+                             float(self.rng.uniform(0.0, 2.0 * np.pi))))
+        out.sort(key=lambda b: b.t_s)
+        return out
+
+
+class Antenna:
+    """One receiver on the channel and the traffic table it feeds."""
+
+    def __init__(self, pos_m: np.ndarray | tuple[float, float, float], rng: np.random.Generator,
+                 own_icao: int | None = None, budget: LinkBudget = DEFAULT_BUDGET) -> None:
+        self.rx = Receiver([float(v) for v in pos_m], rng, own_icao=own_icao, budget=budget)
+        self.table = TrafficTable(ORIGIN.lat_deg, ORIGIN.lon_deg)
+        self._last_expire = -np.inf
+
+    def hear(self, bursts: list[Burst], until_s: float) -> list[Frame]:
+        frames = self.rx.receive(bursts, until_s)
+        for f in frames:
+            self.table.update(f)
+        if until_s - self._last_expire >= 1.0:
+            self._last_expire = until_s
+            self.table.expire(until_s)
+        return frames
+
+
+class GroundStation:
+    """The ground receiver: decodes the channel, counts UAVs per cell, broadcasts the counts
+    to every UAV's broadcast port (rpi.broadcast's datagram over loopback UDP)."""
+
+    def __init__(self, airspace: Airspace, rng: np.random.Generator,
+                 budget: LinkBudget = DEFAULT_BUDGET) -> None:
+        self.antenna = Antenna(GROUND_M, rng, budget=budget)
+        self.airspace = airspace
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sent = 0
+
+    def counts(self) -> np.ndarray:
+        """UAVs per cell from the decoded positions (what it broadcasts)."""
+        return uav_counts(self.antenna.table.aircraft(), ORIGIN, self.airspace)
+
+    def broadcast(self, ports: list[int]) -> np.ndarray:
+        c = self.counts()
+        # Every cell, zeros too: a receiver keeps the last count it got for a cell.
+        payload = encode_broadcast(uav_counts={str(i + 1): int(v) for i, v in enumerate(c)})
+        for port in ports:
+            self.sock.sendto(payload, ("127.0.0.1", port))
+            self.sent += 1
+        return c
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def picture_errors_m(table: TrafficTable, truth_m: np.ndarray, icaos: list[int],
+                     own: int | None = None) -> list[float]:
+    """Horizontal error of each position in the table against the truth (UAVs flying only)."""
+    index = {c: i for i, c in enumerate(icaos)}
+    out = []
+    for ac in table.aircraft():
+        i = index.get(ac.icao)
+        if i is None or i == own or np.isnan(truth_m[i]).any():
+            continue
+        p = aircraft_enu(ac, ORIGIN)
+        if p is not None:
+            out.append(float(np.linalg.norm(p[:2] - truth_m[i, :2])))
+    return out

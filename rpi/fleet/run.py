@@ -1,0 +1,471 @@
+"""`adsb-bridge fleet`: the loop that flies the fleet and the run's outputs.
+
+A run: UAV k's vehicle and service start at its take-off time; the services plan, upload,
+arm and fly on their own threads (rpi.fleet.node). This loop, on the fleet's sim clock:
+samples every vehicle's true position; turns the frames the services' ADS-B OUT handed over
+into bursts; lets every receiver decode the channel up to `lag_s` behind now (a frame is
+handed over once its UAV's next telemetry state is in, so the lag keeps every burst ahead of
+the stretch it belongs to); the ground station broadcasts its counts once a second; onboard
+antennas push what they decoded into their own UAV's service. Once a sim second it records
+a sample (rpi.fleet.record). The truth goes only into the record.
+
+The sim clock is the wall clock times `speedup` (the vehicles run on it too); the ratio
+actually kept is measured and reported.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import sys
+import time
+from collections import deque
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from adsb.channel import Burst, LinkBudget
+from rpi.fleet.node import UavNode, stop_nodes, vehicle_positions_m
+from rpi.fleet.radio import Antenna, GroundStation, Tracks, Transmitters, picture_errors_m
+from rpi.fleet.record import FleetRecord, Squitters
+from rpi.fleet.scenario import FleetScenario, build_scenario
+
+RECEIVERS = ("ground", "onboard", "both")
+WINDOWS = ("on", "off", "both")
+LOOP_S = 0.05  # wall seconds between passes of the loop
+
+
+@dataclass(frozen=True)
+class FleetOptions:
+    """What the command line sets."""
+
+    uavs: int = 50
+    seed: int = 1
+    out_dir: Path = Path("fleet-out")
+    receivers: str = "ground"
+    duration_s: float | None = None  # sim seconds; None: until every UAV is down
+    window: str = "both"
+    speedup: float = 1.0
+    launch_window_s: float = 200.0
+    lag_s: float = 1.0  # the channel is decoded this far behind now (sim seconds)
+    sample_s: float = 1.0
+    max_s: float = 1800.0  # give up (and say so) after this much sim time
+    budget: LinkBudget = field(default_factory=LinkBudget)  # every transmitter and receiver
+
+    @property
+    def modes(self) -> tuple[str, ...]:
+        return ("ground", "onboard") if self.receivers == "both" else (self.receivers,)
+
+    @property
+    def windows(self) -> tuple[bool, ...]:
+        return {"on": (True,), "off": (False,), "both": (True, False)}[self.window]
+
+
+class SimClock:
+    """Sim seconds: the wall clock since start() times the speedup."""
+
+    def __init__(self, speedup: float) -> None:
+        self.speedup = speedup
+        self._t0 = time.monotonic()
+
+    def start(self) -> None:
+        self._t0 = time.monotonic()
+
+    def now(self) -> float:
+        return (time.monotonic() - self._t0) * self.speedup
+
+
+@dataclass
+class RunStats:
+    """What one run cost."""
+
+    sim_s: float = 0.0
+    wall_s: float = 0.0
+    cpu_s: float = 0.0
+    rss_start_mib: float = 0.0
+    rss_end_mib: float = 0.0
+    bursts: int = 0
+    late_bursts: int = 0
+    broadcasts: int = 0
+    failed: int = 0  # UAVs whose service found no route or stopped
+    passes: int = 0  # passes of the loop
+    pass_p95_s: float = 0.0  # wall time of one pass, 95th percentile
+    behind_s: float = 0.0  # longest a pass ran over its LOOP_S
+
+
+def rss_mib() -> float:
+    """Current resident set (from /proc; peak RSS only grows)."""
+    try:
+        with open("/proc/self/statm", encoding="ascii") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:
+        return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def cpu_s() -> float:
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+
+
+class FleetRun:
+    """One run: one receiver set-up, the window on or off."""
+
+    def __init__(self, scn: FleetScenario, opts: FleetOptions, window: bool,
+                 progress: Callable[[str], None]) -> None:
+        self.scn, self.opts, self.window = scn, opts, window
+        self.progress = progress
+        n = scn.n_uavs
+        from planner.params import PlannerParams
+
+        self.record = FleetRecord(icaos=scn.icaos, starts_m=scn.starts_m, goals_m=scn.goals_m,
+                                  takeoffs_s=scn.takeoffs_s, n_cells=scn.airspace.n_cells,
+                                  margin_m=PlannerParams().margin_m, window=window,
+                                  modes=opts.modes)
+        self.clock = SimClock(opts.speedup)
+        rng = np.random.default_rng([opts.seed, 15, int(window)])
+        self.tx = Transmitters(scn, rng)
+        # A frame is handed over when its UAV's next telemetry state is in: about half a wall
+        # second at most on a loaded machine, whatever the speedup.
+        self.lag_s = max(opts.lag_s, 0.5 * opts.speedup)
+        self.tracks = Tracks(n, history_s=2.0 * self.lag_s + 2.0)
+        self.ground = GroundStation(scn.airspace, np.random.default_rng([opts.seed, 16]),
+                                    opts.budget)
+        self.onboard: list[Antenna | None] = [None] * n
+        self.nodes: list[UavNode | None] = [None] * n
+        self.finished = [False] * n
+        self.stats = RunStats()
+        self._devnull: TextIO = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
+        self._next_sample = 0.0
+        self._next_broadcast = 0.0
+        self._last_counts = np.zeros(scn.airspace.n_cells)
+        self._horizon_done = -np.inf  # the channel is decoded up to here
+        self._pending: list[Burst] = []  # bursts not yet decoded (sent after the horizon)
+        self._onboard_tally = Squitters()  # antennas of UAVs that have left the fleet
+        self._pass_s: deque[float] = deque(maxlen=20_000)
+        # At each sample: the largest count any flying UAV's service plans with (its
+        # counts(): its own picture and the broadcast) - from what was decoded only.
+        self.plan_counts_max: list[int] = []
+        self.events: list[list[str]] = [[] for _ in range(n)]  # each service's, kept at stop
+
+    # ---- the loop -------------------------------------------------------------------------
+
+    def run(self) -> FleetRecord:
+        st = self.stats
+        st.rss_start_mib = rss_mib()
+        cpu0, wall0 = cpu_s(), time.perf_counter()
+        self.clock.start()
+        end_s = self.opts.duration_s if self.opts.duration_s is not None else self.opts.max_s
+        shown = -1.0
+        try:
+            while True:
+                t_loop = time.monotonic()
+                now = self.clock.now()
+                self._spawn(now)
+                self._step(now)
+                took = time.monotonic() - t_loop
+                self._pass_s.append(took)
+                st.behind_s = max(st.behind_s, took - LOOP_S)
+                if now - shown >= 1.0 * self.opts.speedup:
+                    shown = now
+                    self.progress(self._status(now, time.perf_counter() - wall0))
+                if all(self.finished) or now >= end_s:
+                    break
+                time.sleep(max(0.0, LOOP_S - (time.monotonic() - t_loop)))
+            if not all(self.finished) and self.opts.duration_s is None:
+                self.progress(f"not every UAV down after {self.opts.max_s:g} sim s; stopping")
+        finally:
+            stop_nodes([n for n in self.nodes if n is not None])
+            for k, node in enumerate(self.nodes):
+                if node is not None:
+                    self.events[k] = list(node.events)
+            self.ground.close()
+            self._devnull.close()
+        st.sim_s = self.clock.now()
+        st.wall_s = time.perf_counter() - wall0
+        st.passes = len(self._pass_s)
+        st.pass_p95_s = float(np.percentile(self._pass_s, 95)) if self._pass_s else 0.0
+        st.cpu_s = cpu_s() - cpu0
+        st.rss_end_mib = rss_mib()
+        self._finish()
+        return self.record
+
+    def _spawn(self, now: float) -> None:
+        """Boot the vehicle and start the service of every UAV whose take-off time has come."""
+        ground_mode = "ground" in self.opts.modes
+        for k, t in enumerate(self.scn.takeoffs_s):
+            if self.nodes[k] is None and not self.finished[k] and t <= now:
+                node = UavNode(self.scn, k, seed=self.opts.seed, clock=self.clock.now,
+                               speedup=self.opts.speedup, window=self.window,
+                               listen_broadcast=ground_mode, on_frame=self.tx.put)
+                node.start(self._devnull)
+                self.nodes[k] = node
+                if "onboard" in self.opts.modes:
+                    self.onboard[k] = Antenna(
+                        self.scn.starts_m[k] * (1, 1, 0),
+                        np.random.default_rng([self.opts.seed, 17, k]),
+                        own_icao=self.scn.icaos[k], budget=self.opts.budget)
+
+    def _step(self, now: float) -> None:
+        pos, airborne = vehicle_positions_m(self.nodes)
+        self.tracks.add(now, pos)
+        horizon = now - self.lag_s
+        bursts = self.tx.bursts(self.tracks, self._horizon_done)
+        self._horizon_done = max(self._horizon_done, horizon)
+        self._pending += bursts
+        ready = [b for b in self._pending if b.t_s < horizon]
+        self._pending = [b for b in self._pending if b.t_s >= horizon]
+        if "ground" in self.opts.modes:
+            self.ground.antenna.hear(ready, horizon)
+            if horizon >= self._next_broadcast:
+                self._next_broadcast = horizon + 1.0
+                ports = [n.broadcast_port for n in self.nodes
+                         if n is not None and n.running and n.broadcast_port is not None]
+                self._last_counts = self.ground.broadcast(ports)
+        for k, ant in enumerate(self.onboard):
+            if ant is None:
+                continue
+            if not np.isnan(pos[k]).any():
+                ant.rx.pos_m = pos[k]
+            frames = ant.hear(ready, horizon)
+            node = self.nodes[k]
+            if node is not None and node.adsb_in is not None:
+                node.adsb_in.push(frames)
+        self._track_uploads(now)
+        flying = pos.copy()
+        flying[~airborne] = np.nan
+        self.record.check_separation(now, flying)
+        self._land(now, airborne)
+        if horizon >= self._next_sample:
+            self._sample(self._next_sample)
+            self._next_sample += self.opts.sample_s
+
+    def _track_uploads(self, now: float) -> None:
+        """Each mission the service uploaded: the first route, then every in-flight update."""
+        for k, node in enumerate(self.nodes):
+            svc = node.service if node is not None else None
+            if svc is None or node is None:
+                continue
+            n = svc.record.missions_uploaded
+            route = svc.record.route
+            if n > node.uploads_seen and route is not None:
+                self.record.planned(k, now, route.waypoints(), replan=node.uploads_seen > 0)
+                node.uploads_seen = n
+
+    def _land(self, now: float, airborne: np.ndarray) -> None:
+        """A UAV whose service is done (mission complete, or no route) leaves the fleet."""
+        for k, node in enumerate(self.nodes):
+            if node is None or not node.done or airborne[k]:
+                continue
+            if node.service is not None and node.service.record.goal_reached:
+                self.record.landed(k, now)
+            else:
+                self.stats.failed += 1
+                self.progress(f"UAV {k}: " + (node.events[-1] if node.events else "stopped"))
+            node.stop()
+            self.events[k] = list(node.events)
+            self.nodes[k] = None
+            self._retire_antenna(k)
+            self.finished[k] = True
+
+    def _retire_antenna(self, k: int) -> None:
+        ant = self.onboard[k]
+        if ant is not None:
+            ant.hear([], float("inf"))  # what it still held
+            self._onboard_tally.heard += ant.rx.stats.bursts
+            self._onboard_tally.decoded += ant.rx.stats.frames
+        self.onboard[k] = None
+
+    def _sample(self, t_s: float) -> None:
+        """One record sample at t_s (the channel has been decoded up to it)."""
+        truth = np.full((self.scn.n_uavs, 3), np.nan)
+        for k, node in enumerate(self.nodes):
+            if node is None:
+                continue
+            p = self.tracks.at(k, t_s)
+            s = node.vehicle.state
+            if p is not None and s.armed and s.rel_alt_m > 0.2:
+                truth[k] = p
+        from planner.airspace import aec_counts
+
+        inside = truth[~np.isnan(truth).any(axis=1)]
+        true_counts = aec_counts(self.scn.airspace, inside) if len(inside) else \
+            np.zeros(self.scn.airspace.n_cells, int)
+        decoded: dict[str, np.ndarray] = {}
+        errors: dict[str, np.ndarray] = {}
+        if "ground" in self.opts.modes:
+            decoded["ground"] = self._last_counts
+            errors["ground"] = np.array(picture_errors_m(self.ground.antenna.table, truth,
+                                                         self.scn.icaos))
+        if "onboard" in self.opts.modes:
+            rows = np.full((self.scn.n_uavs, self.scn.airspace.n_cells), np.nan)
+            errs: list[float] = []
+            for k, ant in enumerate(self.onboard):
+                if ant is None or np.isnan(truth[k]).any():
+                    continue
+                node = self.nodes[k]
+                svc = node.service if node is not None else None
+                if svc is None:
+                    continue
+                rows[k] = svc.counts()  # what it plans with: its own picture (and broadcast)
+                errs += picture_errors_m(svc.table, truth, self.scn.icaos, own=k)
+            decoded["onboard"] = rows
+            errors["onboard"] = np.array(errs)
+        held = [int(np.max(n.service.counts())) for k, n in enumerate(self.nodes)
+                if n is not None and n.service is not None and not np.isnan(truth[k]).any()]
+        self.plan_counts_max.append(max(held, default=0))
+        self.record.tick(t_s, true_pos_m=truth, true_counts=true_counts,
+                         decoded_counts=decoded, picture_errors_m=errors)
+
+    def _finish(self) -> None:
+        rec, st = self.record, self.stats
+        st.bursts, st.late_bursts, st.broadcasts = self.tx.sent, self.tx.late, self.ground.sent
+        rec.sim_s, rec.wall_s = st.sim_s, st.wall_s
+        if "ground" in self.opts.modes:
+            s = self.ground.antenna.rx.stats
+            rec.squitters["ground"] = Squitters(s.bursts, s.frames)
+        if "onboard" in self.opts.modes:
+            for k in range(self.scn.n_uavs):
+                self._retire_antenna(k)
+            rec.squitters["onboard"] = self._onboard_tally
+
+    def _status(self, now: float, wall_s: float) -> str:
+        up = sum(1 for n in self.nodes if n is not None)
+        down = sum(1 for u in self.record.uavs if u.landed_s is not None)
+        s = self.ground.antenna.rx.stats if "ground" in self.opts.modes else None
+        share = f"{s.frames / s.bursts:6.1%}" if s is not None and s.bursts else "   -  "
+        return (f"window {'on ' if self.window else 'off'} sim {now:6.0f} s  up {up:2d}  "
+                f"landed {down:2d}/{self.scn.n_uavs}  decoded {share}  "
+                f"sim/wall {now / max(wall_s, 1e-9):4.2f}  min sep "
+                f"{self.record.min_separation_m:5.1f} m")
+
+
+def _track_json(u: Any) -> dict[str, Any]:
+    def pts(a: np.ndarray | None) -> list[list[float]] | None:
+        return None if a is None else np.round(np.asarray(a), 2).tolist()
+
+    return {"icao": f"{u.icao:06X}", "start_m": pts(u.start_m), "goal_m": pts(u.goal_m),
+            "takeoff_s": u.takeoff_s, "landed_s": u.landed_s, "planned_m": pts(u.planned_m),
+            "replans": [{"t_s": round(t, 2), "waypoints_m": pts(w)} for t, w in u.replans],
+            "flown_t_s": [round(t, 2) for t in u.flown_t_s],
+            "flown_m": pts(np.array(u.flown_m)) if u.flown_m else []}
+
+
+def record_json(rec: FleetRecord, stats: RunStats | None = None,
+                plan_counts_max: list[int] | None = None) -> dict[str, Any]:
+    """One run's record as JSON (the minimal report; rpi.fleet.report builds the full one)."""
+    out: dict[str, Any] = {
+        "window": rec.window, "modes": list(rec.modes), "sim_s": round(rec.sim_s, 2),
+        "wall_s": round(rec.wall_s, 2),
+        "sim_per_wall": round(rec.sim_s / rec.wall_s, 3) if rec.wall_s else None,
+        "squitters": {m: {"heard": q.heard, "decoded": q.decoded,
+                          "decoded_share": q.decoded_share} for m, q in rec.squitters.items()},
+        "min_separation_m": rec.min_separation_m if np.isfinite(rec.min_separation_m) else None,
+        "min_separation_at": rec.min_separation_at, "margin_m": rec.margin_m,
+        "conflicts": [asdict(c) for c in rec.conflicts[:1000]],
+        "n_conflicts": len(rec.conflicts),
+        "landed": sum(1 for u in rec.uavs if u.landed_s is not None),
+        "t_s": rec.t_s, "true_max": rec.true_max, "decoded_max": rec.decoded_max,
+        "picture_error_m": {m: [None if np.isnan(v) else round(v, 2) for v in vals]
+                            for m, vals in rec.picture_error_m.items()},
+        "uavs": [_track_json(u) for u in rec.uavs],
+    }
+    if stats is not None:
+        out["cost"] = asdict(stats)
+    if plan_counts_max is not None:
+        out["plan_counts_max"] = plan_counts_max
+    return out
+
+
+def write_outputs(out_dir: Path, records: list[FleetRecord], config: dict[str, Any]) -> Path:
+    """report.json in out_dir (the report module and the plots take this over at merge)."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stats = config.get("stats", [None] * len(records))
+    held = config.get("plan_counts_max", [None] * len(records))
+    doc = {"config": {k: v for k, v in config.items() if k not in ("stats", "plan_counts_max")},
+           "runs": [record_json(r, s, h) for r, s, h in zip(records, stats, held, strict=True)]}
+    path = out_dir / "report.json"
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(doc, indent=1, default=_json_default) + "\n", encoding="utf-8")
+    tmp.replace(path)
+    return path
+
+
+def _json_default(o: object) -> object:
+    if isinstance(o, np.integer | np.floating):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    if isinstance(o, RunStats):
+        return asdict(o)
+    raise TypeError(f"not JSON: {type(o).__name__}")
+
+
+class Progress:
+    """One status line, rewritten in place on a terminal; messages print above it."""
+
+    def __init__(self, stream: TextIO | None = None) -> None:
+        self.stream = stream if stream is not None else sys.stderr
+        self.tty = self.stream.isatty()
+        self._last = 0.0
+
+    def __call__(self, text: str) -> None:
+        if text.startswith("window "):
+            if self.tty:
+                self.stream.write("\r\033[K" + text)
+            elif time.monotonic() - self._last >= 10.0:
+                self._last = time.monotonic()
+                self.stream.write(text + "\n")
+        else:
+            self.stream.write(("\r\033[K" if self.tty else "") + text + "\n")
+        self.stream.flush()
+
+    def end(self) -> None:
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def quiet_vehicles() -> None:
+    """Fifty autopilots each say `PreArm: Need Position Estimate` while they boot: kept out
+    of the progress (each service keeps its vehicle's texts in its events)."""
+    import logging
+
+    for name in ("adsb_bridge.autopilot", "adsb_bridge.service", "adsb_bridge.readiness",
+                 "adsb_bridge.commands"):
+        lg = logging.getLogger(name)
+        if lg.getEffectiveLevel() >= logging.WARNING:
+            lg.setLevel(logging.ERROR)
+
+
+def run_fleet(opts: FleetOptions, stream: TextIO | None = None
+              ) -> tuple[list[FleetRecord], list[RunStats], Path]:
+    """Every run the options ask for (window on, then off), and report.json."""
+    progress = Progress(stream)
+    quiet_vehicles()
+    scn = build_scenario(opts.uavs, opts.seed, launch_window_s=opts.launch_window_s)
+    records, stats, held = [], [], []
+    for window in opts.windows:
+        run = FleetRun(scn, opts, window, progress)
+        records.append(run.run())
+        stats.append(run.stats)
+        held.append(run.plan_counts_max)
+        progress.end()
+        st = run.stats
+        shares = ", ".join(f"{m} {q.decoded_share:.1%}"
+                           for m, q in run.record.squitters.items())
+        progress(f"run (window {'on' if window else 'off'}): {st.sim_s:.0f} sim s in "
+                 f"{st.wall_s:.0f} s wall (sim/wall {st.sim_s / max(st.wall_s, 1e-9):.2f}, "
+                 f"CPU {st.cpu_s:.0f} s), squitters decoded {shares}, min separation "
+                 f"{run.record.min_separation_m:.1f} m, {len(run.record.conflicts)} "
+                 f"conflicts, RSS {st.rss_start_mib:.0f} -> {st.rss_end_mib:.0f} MiB")
+    config = {**asdict(opts), "pairs": [[p.start_m, p.goal_m] for p in scn.pairs],
+              "stats": stats, "plan_counts_max": held}
+    path = write_outputs(opts.out_dir, records, config)
+    progress(f"report -> {path}")
+    return records, stats, path

@@ -1,0 +1,101 @@
+"""`adsb-bridge fleet` end to end on a small fleet: simulated vehicles flown by the bridge
+service over MAVLink, their ADS-B OUT on the shared channel rendered as I/Q and decoded by our
+demodulator, the ground station's counts broadcast over loopback UDP."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from adsb.channel import LinkBudget
+from rpi.cli import main
+from rpi.fleet.run import FleetOptions, FleetRun, run_fleet
+from rpi.fleet.scenario import build_scenario, pads
+
+# 4 UAVs launched within 5 sim s, flown 10x real time for 75 sim s: every vehicle boots
+# (ArduPilot-like: ~25 sim s before it can arm), takes off and flies part of its route.
+SMALL = dict(uavs=4, seed=3, launch_window_s=5.0, speedup=10.0, duration_s=75.0, window="on")
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[list, list, Path]:
+    out = tmp_path_factory.mktemp("fleet")
+    records, stats, path = run_fleet(FleetOptions(out_dir=out, **SMALL))  # type: ignore[arg-type]
+    return records, stats, path
+
+
+def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path]) -> None:
+    records, stats, path = small_run
+    (rec,) = records
+    for u in rec.uavs:
+        assert u.planned_m is not None and len(u.planned_m) >= 2  # a mission was uploaded
+        assert len(u.flown_t_s) > 5  # it took off and was sampled in the air
+    q = rec.squitters["ground"]
+    assert q.heard > 500
+    assert q.decoded_share > 0.95
+    assert stats[0].late_bursts <= 0.01 * stats[0].bursts
+    assert np.isfinite(rec.min_separation_m) and rec.min_separation_at is not None
+    assert not rec.conflicts
+    doc = json.loads(path.read_text())
+    run = doc["runs"][0]
+    assert run["squitters"]["ground"]["decoded"] == q.decoded
+    assert len(run["uavs"]) == 4 and all(u["flown_m"] for u in run["uavs"])
+    # The UAVs planned with the ground station's decoded counts: while they flew, each one's
+    # service held a count >= 1 (itself, at least, as the ground station heard it).
+    assert max(run["plan_counts_max"]) >= 1
+    assert max(run["decoded_max"]["ground"]) >= 1
+
+
+def test_counts_come_from_what_was_decoded_not_the_truth(tmp_path: Path) -> None:
+    """A transmitter so weak that nothing is decoded: the UAVs fly, the truth counts them,
+    and yet every count they plan with stays 0 (a truth leak would show here)."""
+    opts = FleetOptions(out_dir=tmp_path, budget=LinkBudget(tx_power_dbm=-60.0),
+                        **{**SMALL, "duration_s": 45.0})  # type: ignore[arg-type]
+    scn = build_scenario(opts.uavs, opts.seed, launch_window_s=opts.launch_window_s)
+    run = FleetRun(scn, opts, True, lambda s: None)
+    rec = run.run()
+    assert rec.squitters["ground"].heard > 100
+    assert rec.squitters["ground"].decoded == 0
+    assert max(rec.true_max) >= 1  # the UAVs were in the air
+    assert max(rec.decoded_max["ground"]) == 0
+    assert run.plan_counts_max and max(run.plan_counts_max) == 0
+
+
+def test_pads_are_apart_and_clear() -> None:
+    scn = build_scenario(50, 1)
+    for pts in (scn.starts_m, scn.goals_m):
+        d = np.linalg.norm(pts[:, None] - pts[None, :], axis=2)
+        assert d[np.triu_indices(len(pts), 1)].min() >= 9.99
+        assert all(scn.airspace.free_point(p, 2.0) for p in pts)
+    p = pads(scn.airspace, scn.pairs[0].start_m, 10)
+    assert len({scn.airspace.cell_of(q) for q in p}) == 1
+
+
+@pytest.mark.parametrize("args, names", [
+    (["--uavs", "0"], "--uavs"),
+    (["--duration-s", "-1"], "--duration-s"),
+    (["--duration-s", "nan"], "--duration-s"),
+    (["--speedup", "0"], "--speedup"),
+    (["--seed", "-2"], "--seed"),
+    (["--receivers", "sky"], "--receivers"),
+])
+def test_bad_input_exits_2_naming_the_option(args: list[str], names: str,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as e:
+        code = main(["fleet", *args])
+        raise SystemExit(code)
+    assert e.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and names in err[0]
+
+
+def test_unwritable_out_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    f = tmp_path / "file"
+    f.write_text("x")
+    for out in (f, f / "sub"):
+        assert main(["fleet", "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "--out" in err[0]
