@@ -34,7 +34,7 @@ def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path
         assert u.planned_m is not None and len(u.planned_m) >= 2  # a mission was uploaded
         assert len(u.flown_t_s) > 5  # it took off and was sampled in the air
     q = rec.squitters["ground"]
-    assert q.heard > 500
+    assert q.heard > 200  # ~1.3 a UAV a sim second at 10x: 20 Hz wall telemetry caps it
     assert q.decoded_share > 0.95
     assert stats[0].late_bursts <= 0.01 * stats[0].bursts
     assert np.isfinite(rec.min_separation_m) and rec.min_separation_at is not None
@@ -53,7 +53,7 @@ def test_counts_come_from_what_was_decoded_not_the_truth(tmp_path: Path) -> None
     """A transmitter so weak that nothing is decoded: the UAVs fly, the truth counts them,
     and yet every count they plan with stays 0 (a truth leak would show here)."""
     opts = FleetOptions(out_dir=tmp_path, budget=LinkBudget(tx_power_dbm=-60.0),
-                        **{**SMALL, "duration_s": 45.0})  # type: ignore[arg-type]
+                        **SMALL)  # type: ignore[arg-type]
     scn = build_scenario(opts.uavs, opts.seed, launch_window_s=opts.launch_window_s)
     run = FleetRun(scn, opts, True, lambda s: None)
     rec = run.run()

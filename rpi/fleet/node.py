@@ -30,7 +30,7 @@ from rpi.fleet.scenario import ORIGIN, FleetScenario
 from rpi.service import Service
 
 SPEED_M_S = 5.0  # the paper's fleet speed
-TELEMETRY_HZ = 5.0  # GLOBAL_POSITION_INT: the own-ship states ADS-B OUT is encoded from
+TELEMETRY_HZ = 5.0  # GLOBAL_POSITION_INT (sim Hz): the states ADS-B OUT is encoded from
 # What the service reads of its vehicle (MISSION_CURRENT for progress; the 1 Hz streams its
 # readiness checks use); ATTITUDE (10 Hz) and VFR_HUD nothing reads: off, for 50 vehicles.
 STREAMS_HZ = {"GLOBAL_POSITION_INT": TELEMETRY_HZ, "MISSION_CURRENT": 4.0, "ATTITUDE": 0.0,
@@ -88,10 +88,11 @@ class UavNode:
         self.icao = scn.icaos[k]
         home = np.array([scn.starts_m[k][0], scn.starts_m[k][1], 0.0])  # the pad under the start
         lat, lon, alt = enu_to_geodetic(home, ORIGIN)[0]
+        tick_s = min(VEHICLE_TICK_S, MAX_VEHICLE_STEP_S / speedup)
+        # TELEMETRY_HZ in sim time (as fast as the vehicle steps, faster than real time).
+        rates = {**STREAMS_HZ, "GLOBAL_POSITION_INT": min(TELEMETRY_HZ * speedup, 1 / tick_s)}
         self.vehicle = SimVehicle("tcpin:127.0.0.1:0", float(lat), float(lon), float(alt),
-                                  speedup, speed_m_s=SPEED_M_S,
-                                  tick_s=min(VEHICLE_TICK_S, MAX_VEHICLE_STEP_S / speedup),
-                                  rates_hz=STREAMS_HZ)
+                                  speedup, speed_m_s=SPEED_M_S, tick_s=tick_s, rates_hz=rates)
         self.broadcast_port = free_udp_port() if listen_broadcast else None
         self._scn, self._seed, self._window = scn, seed, window
         self._plan_after_s = plan_after_s

@@ -16,16 +16,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adsb.channel import Burst, LinkBudget, Receiver
+from adsb.channel import Burst
 from adsb.decode.track import TrafficTable
 from adsb.encode.schedule import ScheduledFrame
 from adsb.types import Frame
 from planner.airspace import Airspace
 from rpi.broadcast import encode_broadcast
+from rpi.fleet.channel_worker import GROUND
 from rpi.fleet.scenario import GROUND_M, ORIGIN, FleetScenario
 from rpi.view import aircraft_enu, uav_counts
-
-DEFAULT_BUDGET = LinkBudget()
 
 
 class Tracks:
@@ -89,31 +88,32 @@ class Transmitters:
 
 
 class Antenna:
-    """One receiver on the channel and the traffic table it feeds."""
+    """One receiver on the channel (its Receiver lives in the channel's process,
+    rpi.fleet.channel_worker) and the traffic table its frames feed."""
 
-    def __init__(self, pos_m: np.ndarray | tuple[float, float, float], rng: np.random.Generator,
-                 own_icao: int | None = None, budget: LinkBudget = DEFAULT_BUDGET) -> None:
-        self.rx = Receiver([float(v) for v in pos_m], rng, own_icao=own_icao, budget=budget)
+    def __init__(self, key: int, pos_m: np.ndarray | tuple[float, float, float],
+                 own_icao: int | None = None) -> None:
+        self.key = key
+        self.pos_m = (float(pos_m[0]), float(pos_m[1]), float(pos_m[2]))
+        self.own_icao = own_icao
         self.table = TrafficTable(ORIGIN.lat_deg, ORIGIN.lon_deg)
         self._last_expire = -np.inf
 
-    def hear(self, bursts: list[Burst], until_s: float) -> list[Frame]:
-        frames = self.rx.receive(bursts, until_s)
+    def take(self, frames: list[Frame], until_s: float) -> None:
+        """The frames decoded up to until_s: into the table, which drops what went silent."""
         for f in frames:
             self.table.update(f)
         if until_s - self._last_expire >= 1.0:
             self._last_expire = until_s
             self.table.expire(until_s)
-        return frames
 
 
 class GroundStation:
     """The ground receiver: decodes the channel, counts UAVs per cell, broadcasts the counts
     to every UAV's broadcast port (rpi.broadcast's datagram over loopback UDP)."""
 
-    def __init__(self, airspace: Airspace, rng: np.random.Generator,
-                 budget: LinkBudget = DEFAULT_BUDGET) -> None:
-        self.antenna = Antenna(GROUND_M, rng, budget=budget)
+    def __init__(self, airspace: Airspace) -> None:
+        self.antenna = Antenna(GROUND, GROUND_M)
         self.airspace = airspace
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sent = 0

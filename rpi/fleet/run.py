@@ -29,6 +29,7 @@ from typing import Any, TextIO
 import numpy as np
 
 from adsb.channel import Burst, LinkBudget
+from rpi.fleet.channel_worker import GROUND, ChannelProcess, Reply, Request
 from rpi.fleet.node import UavNode, stop_nodes, vehicle_positions_m
 from rpi.fleet.radio import Antenna, GroundStation, Tracks, Transmitters, picture_errors_m
 from rpi.fleet.record import FleetRecord, Squitters
@@ -107,8 +108,12 @@ def rss_mib() -> float:
 
 
 def cpu_s() -> float:
-    r = resource.getrusage(resource.RUSAGE_SELF)
-    return r.ru_utime + r.ru_stime
+    """User + system CPU of this process and of its children that have ended."""
+    total = 0.0
+    for who in (resource.RUSAGE_SELF, resource.RUSAGE_CHILDREN):
+        r = resource.getrusage(who)
+        total += r.ru_utime + r.ru_stime
+    return total
 
 
 class FleetRun:
@@ -128,12 +133,15 @@ class FleetRun:
         self.clock = SimClock(opts.speedup)
         rng = np.random.default_rng([opts.seed, 15, int(window)])
         self.tx = Transmitters(scn, rng)
-        # A frame is handed over when its UAV's next telemetry state is in: about half a wall
-        # second at most on a loaded machine, whatever the speedup.
-        self.lag_s = max(opts.lag_s, 0.5 * opts.speedup)
+        # A frame is handed over when its UAV's next telemetry state is in (5 Hz) and its
+        # service's loop has passed (10 Hz): well under a wall second on a loaded machine.
+        self.lag_s = max(opts.lag_s, 1.0 * opts.speedup)
         self.tracks = Tracks(n, history_s=2.0 * self.lag_s + 2.0)
-        self.ground = GroundStation(scn.airspace, np.random.default_rng([opts.seed, 16]),
-                                    opts.budget)
+        self.ground = GroundStation(scn.airspace)
+        self.channel: ChannelProcess | None = None
+        self.tallies: dict[int, tuple[int, int]] = {}  # antenna -> (heard, decoded)
+        self._asked_until = -np.inf  # until_s of the request whose reply comes next
+        self._retire: list[int] = []  # onboard antennas whose UAV left the fleet
         self.onboard: list[Antenna | None] = [None] * n
         self.nodes: list[UavNode | None] = [None] * n
         self.finished = [False] * n
@@ -144,7 +152,6 @@ class FleetRun:
         self._last_counts = np.zeros(scn.airspace.n_cells)
         self._horizon_done = -np.inf  # the channel is decoded up to here
         self._pending: list[Burst] = []  # bursts not yet decoded (sent after the horizon)
-        self._onboard_tally = Squitters()  # antennas of UAVs that have left the fleet
         self._pass_s: deque[float] = deque(maxlen=20_000)
         # At each sample: the largest count any flying UAV's service plans with (its
         # counts(): its own picture and the broadcast) - from what was decoded only.
@@ -155,6 +162,8 @@ class FleetRun:
 
     def run(self) -> FleetRecord:
         st = self.stats
+        self.channel = ChannelProcess(self.opts.budget, self.opts.seed)
+        self.channel.finish(Request([], -np.inf, {}))  # up and its imports done
         st.rss_start_mib = rss_mib()
         cpu0, wall0 = cpu_s(), time.perf_counter()
         self.clock.start()
@@ -173,22 +182,24 @@ class FleetRun:
                     shown = now
                     self.progress(self._status(now, time.perf_counter() - wall0))
                 if all(self.finished) or now >= end_s:
+                    st.sim_s, st.wall_s = now, time.perf_counter() - wall0
                     break
                 time.sleep(max(0.0, LOOP_S - (time.monotonic() - t_loop)))
             if not all(self.finished) and self.opts.duration_s is None:
                 self.progress(f"not every UAV down after {self.opts.max_s:g} sim s; stopping")
+            self._flush_channel()
         finally:
+            if self.channel is not None:
+                self.channel.close()
             stop_nodes([n for n in self.nodes if n is not None])
             for k, node in enumerate(self.nodes):
                 if node is not None:
                     self.events[k] = list(node.events)
             self.ground.close()
             self._devnull.close()
-        st.sim_s = self.clock.now()
-        st.wall_s = time.perf_counter() - wall0
         st.passes = len(self._pass_s)
         st.pass_p95_s = float(np.percentile(self._pass_s, 95)) if self._pass_s else 0.0
-        st.cpu_s = cpu_s() - cpu0
+        st.cpu_s = cpu_s() - cpu0  # the channel's process joined: counted in
         st.rss_end_mib = rss_mib()
         self._finish()
         return self.record
@@ -204,10 +215,8 @@ class FleetRun:
                 node.start(self._devnull)
                 self.nodes[k] = node
                 if "onboard" in self.opts.modes:
-                    self.onboard[k] = Antenna(
-                        self.scn.starts_m[k] * (1, 1, 0),
-                        np.random.default_rng([self.opts.seed, 17, k]),
-                        own_icao=self.scn.icaos[k], budget=self.opts.budget)
+                    self.onboard[k] = Antenna(k, self.scn.starts_m[k] * (1, 1, 0),
+                                              own_icao=self.scn.icaos[k])
 
     def _step(self, now: float) -> None:
         pos, airborne = vehicle_positions_m(self.nodes)
@@ -218,22 +227,20 @@ class FleetRun:
         self._pending += bursts
         ready = [b for b in self._pending if b.t_s < horizon]
         self._pending = [b for b in self._pending if b.t_s >= horizon]
-        if "ground" in self.opts.modes:
-            self.ground.antenna.hear(ready, horizon)
-            if horizon >= self._next_broadcast:
-                self._next_broadcast = horizon + 1.0
-                ports = [n.broadcast_port for n in self.nodes
-                         if n is not None and n.running and n.broadcast_port is not None]
-                self._last_counts = self.ground.broadcast(ports)
         for k, ant in enumerate(self.onboard):
-            if ant is None:
-                continue
-            if not np.isnan(pos[k]).any():
-                ant.rx.pos_m = pos[k]
-            frames = ant.hear(ready, horizon)
-            node = self.nodes[k]
-            if node is not None and node.adsb_in is not None:
-                node.adsb_in.push(frames)
+            if ant is not None and not np.isnan(pos[k]).any():
+                ant.pos_m = (float(pos[k][0]), float(pos[k][1]), float(pos[k][2]))
+        assert self.channel is not None
+        reply = self.channel.exchange(Request(ready, horizon, self._antennas(), self._retire))
+        self._retire = []
+        if reply is not None:
+            self._apply(reply, self._asked_until)
+        self._asked_until = horizon
+        if "ground" in self.opts.modes and horizon >= self._next_broadcast:
+            self._next_broadcast = horizon + 1.0
+            ports = [n.broadcast_port for n in self.nodes
+                     if n is not None and n.running and n.broadcast_port is not None]
+            self._last_counts = self.ground.broadcast(ports)
         self._track_uploads(now)
         flying = pos.copy()
         flying[~airborne] = np.nan
@@ -242,6 +249,39 @@ class FleetRun:
         if horizon >= self._next_sample:
             self._sample(self._next_sample)
             self._next_sample += self.opts.sample_s
+
+    def _antennas(self) -> dict[int, tuple[tuple[float, float, float], int | None]]:
+        out: dict[int, tuple[tuple[float, float, float], int | None]] = {}
+        if "ground" in self.opts.modes:
+            out[GROUND] = (self.ground.antenna.pos_m, None)
+        for ant in self.onboard:
+            if ant is not None:
+                out[ant.key] = (ant.pos_m, ant.own_icao)
+        return out
+
+    def _apply(self, reply: Reply, until_s: float) -> None:
+        """A pass's decoded frames: the ground station's into its table, each UAV's into its
+        own table and its service."""
+        self.tallies.update(reply.tallies)
+        for key, frames in reply.frames.items():
+            if key == GROUND:
+                self.ground.antenna.take(frames, until_s)
+                continue
+            ant = self.onboard[key]
+            if ant is None:
+                continue  # its UAV has left the fleet
+            ant.take(frames, until_s)
+            node = self.nodes[key]
+            if node is not None and node.adsb_in is not None:
+                node.adsb_in.push(frames)
+
+    def _flush_channel(self) -> None:
+        """The end of the run: decode what the receivers still hold."""
+        assert self.channel is not None
+        for reply in self.channel.finish(Request(self._pending, np.inf, self._antennas(),
+                                                 self._retire)):
+            self._apply(reply, self.clock.now())
+        self._pending = []
 
     def _track_uploads(self, now: float) -> None:
         """Each mission the service uploaded: the first route, then every in-flight update."""
@@ -272,11 +312,8 @@ class FleetRun:
             self.finished[k] = True
 
     def _retire_antenna(self, k: int) -> None:
-        ant = self.onboard[k]
-        if ant is not None:
-            ant.hear([], float("inf"))  # what it still held
-            self._onboard_tally.heard += ant.rx.stats.bursts
-            self._onboard_tally.decoded += ant.rx.stats.frames
+        if self.onboard[k] is not None:
+            self._retire.append(k)  # the channel's process decodes what it still holds
         self.onboard[k] = None
 
     def _sample(self, t_s: float) -> None:
@@ -325,18 +362,16 @@ class FleetRun:
         st.bursts, st.late_bursts, st.broadcasts = self.tx.sent, self.tx.late, self.ground.sent
         rec.sim_s, rec.wall_s = st.sim_s, st.wall_s
         if "ground" in self.opts.modes:
-            s = self.ground.antenna.rx.stats
-            rec.squitters["ground"] = Squitters(s.bursts, s.frames)
+            rec.squitters["ground"] = Squitters(*self.tallies.get(GROUND, (0, 0)))
         if "onboard" in self.opts.modes:
-            for k in range(self.scn.n_uavs):
-                self._retire_antenna(k)
-            rec.squitters["onboard"] = self._onboard_tally
+            on = [v for k, v in self.tallies.items() if k != GROUND]
+            rec.squitters["onboard"] = Squitters(sum(h for h, _ in on), sum(d for _, d in on))
 
     def _status(self, now: float, wall_s: float) -> str:
         up = sum(1 for n in self.nodes if n is not None)
         down = sum(1 for u in self.record.uavs if u.landed_s is not None)
-        s = self.ground.antenna.rx.stats if "ground" in self.opts.modes else None
-        share = f"{s.frames / s.bursts:6.1%}" if s is not None and s.bursts else "   -  "
+        heard, decoded = self.tallies.get(GROUND, (0, 0))
+        share = f"{decoded / heard:6.1%}" if heard else "   -  "
         return (f"window {'on ' if self.window else 'off'} sim {now:6.0f} s  up {up:2d}  "
                 f"landed {down:2d}/{self.scn.n_uavs}  decoded {share}  "
                 f"sim/wall {now / max(wall_s, 1e-9):4.2f}  min sep "

@@ -63,6 +63,8 @@ def build_scenario(n_uavs: int, seed: int, *, launch_window_s: float | None = No
     goals = np.empty((n_uavs, 3))
     for j, pair in enumerate(pairs):
         members = list(range(j, n_uavs, len(pairs)))
+        if not members:
+            continue
         starts[members] = pads(air, pair.start_m, len(members))
         goals[members] = pads(air, pair.goal_m, len(members))
     icaos = [FIRST_ICAO + 7 * i for i in range(n_uavs)]
