@@ -13,7 +13,7 @@ peak RSS, the squitter decoded share at the ground receiver, the minimum pairwis
 and the conflicts (closer than PlannerParams.margin_m), UAVs landed.
 
 Run alone: .venv/bin/python benchmarks/fleet_run.py [--uavs 50] [--speedup 1]
-[--duration-s S] [--window on|off] [--seed 1]
+[--duration-s S] [--window on|off] [--seed 1] [--out DIR]
 """
 
 from __future__ import annotations
@@ -23,7 +23,7 @@ import resource
 import sys
 from pathlib import Path
 
-from rpi.fleet.run import FleetOptions, FleetRun, Progress, quiet_vehicles
+from rpi.fleet.run import FleetOptions, FleetRun, Progress, quiet_vehicles, write_outputs
 from rpi.fleet.scenario import build_scenario
 
 
@@ -35,6 +35,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", default="on", choices=("on", "off"))
     ap.add_argument("--receivers", default="ground", choices=("ground", "onboard", "both"))
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=None, help="also write report.json here")
     args = ap.parse_args(argv)
     opts = FleetOptions(uavs=args.uavs, seed=args.seed, out_dir=Path("/nonexistent"),
                         receivers=args.receivers, duration_s=args.duration_s,
@@ -48,6 +49,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"UAVs {args.uavs}, receivers {args.receivers}, window {args.window}, "
           f"speedup {args.speedup:g}")
     print(f"sim {st.sim_s:.1f} s in {st.wall_s:.1f} s wall: sim/wall {st.sim_s / st.wall_s:.3f}")
+    print(f"vehicles kept {st.vehicle_time_kept:.3f} of the sim clock (their own sim time "
+          f"over the fleet's: 1.000 = the machine kept up)")
     print(f"CPU {st.cpu_s:.1f} s (user+sys), {st.cpu_s / st.wall_s:.2f} cores on average")
     print(f"loop pass p95 {st.pass_p95_s * 1000:.0f} ms (aim 50 ms), worst overrun "
           f"{st.behind_s:.2f} s; late bursts {st.late_bursts} of {st.bursts}")
@@ -58,6 +61,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"squitters {mode}: {q.decoded} of {q.heard} decoded = {q.decoded_share:.2%}")
     print(f"min separation {rec.min_separation_m:.1f} m at {rec.min_separation_at}; "
           f"{len(rec.conflicts)} conflicts (< {rec.margin_m:g} m)")
+    if args.out is not None:
+        from dataclasses import asdict
+
+        print("report ->", write_outputs(args.out, [rec], {**asdict(opts), "stats": [st],
+                                                            "plan_counts_max":
+                                                                [run.plan_counts_max],
+                                                            "events": [run.events]}))
     landed = sum(1 for u in rec.uavs if u.landed_s is not None)
     print(f"landed {landed}/{args.uavs}, failed {st.failed}")
     return 0

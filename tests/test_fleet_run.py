@@ -17,7 +17,9 @@ from rpi.fleet.scenario import build_scenario, pads
 
 # 4 UAVs launched within 5 sim s, flown 10x real time for 75 sim s: every vehicle boots
 # (ArduPilot-like: ~25 sim s before it can arm), takes off and flies part of its route.
-SMALL = dict(uavs=4, seed=3, launch_window_s=5.0, speedup=10.0, duration_s=75.0, window="on")
+# Both receiver modes: the ground station's broadcast and an antenna on every UAV.
+SMALL = dict(uavs=4, seed=3, launch_window_s=5.0, speedup=10.0, duration_s=75.0, window="on",
+             receivers="both")
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +38,13 @@ def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path
     q = rec.squitters["ground"]
     assert q.heard > 200  # ~1.3 a UAV a sim second at 10x: 20 Hz wall telemetry caps it
     assert q.decoded_share > 0.95
-    assert stats[0].late_bursts <= 0.01 * stats[0].bursts
+    on = rec.squitters["onboard"]  # each UAV hears the 3 others (not itself)
+    assert on.heard > 2 * q.heard and on.decoded_share > 0.9
+    assert np.nanmedian(rec.picture_error_m["onboard"]) < 20.0
+    assert np.nanmedian(rec.picture_error_m["ground"]) < 20.0
+    # Late: handed over after the channel was decoded past them (a loop pass stalled > 1 s
+    # wall, e.g. while the vehicles boot on a loaded machine).
+    assert stats[0].late_bursts <= 0.05 * stats[0].bursts
     assert np.isfinite(rec.min_separation_m) and rec.min_separation_at is not None
     assert not rec.conflicts
     doc = json.loads(path.read_text())
@@ -61,6 +69,8 @@ def test_counts_come_from_what_was_decoded_not_the_truth(tmp_path: Path) -> None
     assert rec.squitters["ground"].decoded == 0
     assert max(rec.true_max) >= 1  # the UAVs were in the air
     assert max(rec.decoded_max["ground"]) == 0
+    assert rec.squitters["onboard"].heard > 100 and rec.squitters["onboard"].decoded == 0
+    assert max(rec.decoded_max["onboard"]) == 0
     assert run.plan_counts_max and max(run.plan_counts_max) == 0
 
 

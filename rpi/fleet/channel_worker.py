@@ -43,6 +43,9 @@ class Reply:
 
 
 def _serve(conn: Connection, budget: LinkBudget, seed: int) -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the fleet's: it ends the run
     rx: dict[int, Receiver] = {}
     while True:
         req: Request | None = conn.recv()

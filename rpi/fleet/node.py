@@ -104,9 +104,16 @@ class UavNode:
         self._thread: threading.Thread | None = None
         self.error: str | None = None
         self.uploads_seen = 0
+        self.started_at_s = 0.0  # fleet sim time of start()
 
+    def time_kept(self) -> tuple[float, float]:
+        """(fleet sim seconds since start, the vehicle's own sim seconds since its boot): the
+        vehicle steps by wall time x speedup but at most 0.5 wall s at once, so a vehicle
+        starved of CPU falls behind the fleet's clock, and this shows by how much."""
+        return self._clock() - self.started_at_s, self.vehicle.state.t_s
     def start(self, devnull: Any) -> None:
         self.vehicle.start()
+        self.started_at_s = self._clock()
         cfg = node_config(self._scn, self.k, seed=self._seed,
                           vehicle_port=self.vehicle.address[1],
                           broadcast_port=self.broadcast_port, window=self._window,

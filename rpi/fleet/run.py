@@ -34,6 +34,8 @@ from rpi.fleet.node import UavNode, stop_nodes, vehicle_positions_m
 from rpi.fleet.radio import Antenna, GroundStation, Tracks, Transmitters, picture_errors_m
 from rpi.fleet.record import FleetRecord, Squitters
 from rpi.fleet.scenario import FleetScenario, build_scenario
+from rpi.service import Service
+from rpi.view import uav_counts
 
 RECEIVERS = ("ground", "onboard", "both")
 WINDOWS = ("on", "off", "both")
@@ -93,6 +95,10 @@ class RunStats:
     late_bursts: int = 0
     broadcasts: int = 0
     failed: int = 0  # UAVs whose service found no route or stopped
+    interrupted: bool = False  # Ctrl-C ended the run
+    # The vehicles' own sim time over the fleet's, summed over the UAVs: 1.0 when every
+    # vehicle kept the sim clock (the machine kept up), less when vehicles were starved.
+    vehicle_time_kept: float = 0.0
     passes: int = 0  # passes of the loop
     pass_p95_s: float = 0.0  # wall time of one pass, 95th percentile
     behind_s: float = 0.0  # longest a pass ran over its LOOP_S
@@ -114,6 +120,13 @@ def cpu_s() -> float:
         r = resource.getrusage(who)
         total += r.ru_utime + r.ru_stime
     return total
+
+
+def plan_counts(svc: Service) -> np.ndarray:
+    """The counts a service plans with now (Service.counts), read from the fleet's thread:
+    its broadcast counts are copied first (its own thread updates them)."""
+    return uav_counts(svc.table.aircraft(), svc.origin, svc.airspace,
+                      dict(svc.broadcast_counts), svc.cfg.ownship.icao)
 
 
 class FleetRun:
@@ -142,6 +155,7 @@ class FleetRun:
         self.tallies: dict[int, tuple[int, int]] = {}  # antenna -> (heard, decoded)
         self._asked_until = -np.inf  # until_s of the request whose reply comes next
         self._retire: list[int] = []  # onboard antennas whose UAV left the fleet
+        self._time_kept = (0.0, 0.0)  # summed over UAVs: fleet sim s, vehicles' own sim s
         self.onboard: list[Antenna | None] = [None] * n
         self.nodes: list[UavNode | None] = [None] * n
         self.finished = [False] * n
@@ -170,31 +184,41 @@ class FleetRun:
         end_s = self.opts.duration_s if self.opts.duration_s is not None else self.opts.max_s
         shown = -1.0
         try:
-            while True:
-                t_loop = time.monotonic()
-                now = self.clock.now()
-                self._spawn(now)
-                self._step(now)
-                took = time.monotonic() - t_loop
-                self._pass_s.append(took)
-                st.behind_s = max(st.behind_s, took - LOOP_S)
-                if now - shown >= 1.0 * self.opts.speedup:
-                    shown = now
-                    self.progress(self._status(now, time.perf_counter() - wall0))
-                if all(self.finished) or now >= end_s:
-                    st.sim_s, st.wall_s = now, time.perf_counter() - wall0
-                    break
-                time.sleep(max(0.0, LOOP_S - (time.monotonic() - t_loop)))
-            if not all(self.finished) and self.opts.duration_s is None:
+            try:
+                while True:
+                    t_loop = time.monotonic()
+                    now = self.clock.now()
+                    self._spawn(now)
+                    self._step(now)
+                    took = time.monotonic() - t_loop
+                    self._pass_s.append(took)
+                    st.behind_s = max(st.behind_s, took - LOOP_S)
+                    if now - shown >= 1.0 * self.opts.speedup:
+                        shown = now
+                        self.progress(self._status(now, time.perf_counter() - wall0))
+                    if all(self.finished) or now >= end_s:
+                        st.sim_s, st.wall_s = now, time.perf_counter() - wall0
+                        break
+                    time.sleep(max(0.0, LOOP_S - (time.monotonic() - t_loop)))
+            except KeyboardInterrupt:  # Ctrl-C ends the run early; what was flown is reported
+                st.sim_s, st.wall_s = self.clock.now(), time.perf_counter() - wall0
+                st.interrupted = True
+                self.progress(f"interrupted at sim {st.sim_s:.0f} s; finishing the run's report")
+            if not all(self.finished) and self.opts.duration_s is None and not st.interrupted:
                 self.progress(f"not every UAV down after {self.opts.max_s:g} sim s; stopping")
             self._flush_channel()
         finally:
             if self.channel is not None:
                 self.channel.close()
+            for node in self.nodes:
+                if node is not None:
+                    self._kept(node)
             stop_nodes([n for n in self.nodes if n is not None])
             for k, node in enumerate(self.nodes):
                 if node is not None:
                     self.events[k] = list(node.events)
+            fleet_s, vehicle_s = self._time_kept
+            st.vehicle_time_kept = vehicle_s / fleet_s if fleet_s > 0 else float("nan")
             self.ground.close()
             self._devnull.close()
         st.passes = len(self._pass_s)
@@ -305,11 +329,16 @@ class FleetRun:
             else:
                 self.stats.failed += 1
                 self.progress(f"UAV {k}: " + (node.events[-1] if node.events else "stopped"))
+            self._kept(node)
             node.stop()
             self.events[k] = list(node.events)
             self.nodes[k] = None
             self._retire_antenna(k)
             self.finished[k] = True
+
+    def _kept(self, node: UavNode) -> None:
+        fleet_s, vehicle_s = node.time_kept()
+        self._time_kept = (self._time_kept[0] + fleet_s, self._time_kept[1] + vehicle_s)
 
     def _retire_antenna(self, k: int) -> None:
         if self.onboard[k] is not None:
@@ -347,11 +376,11 @@ class FleetRun:
                 svc = node.service if node is not None else None
                 if svc is None:
                     continue
-                rows[k] = svc.counts()  # what it plans with: its own picture (and broadcast)
+                rows[k] = plan_counts(svc)
                 errs += picture_errors_m(svc.table, truth, self.scn.icaos, own=k)
             decoded["onboard"] = rows
             errors["onboard"] = np.array(errs)
-        held = [int(np.max(n.service.counts())) for k, n in enumerate(self.nodes)
+        held = [int(np.max(plan_counts(n.service))) for k, n in enumerate(self.nodes)
                 if n is not None and n.service is not None and not np.isnan(truth[k]).any()]
         self.plan_counts_max.append(max(held, default=0))
         self.record.tick(t_s, true_pos_m=truth, true_counts=true_counts,
@@ -372,9 +401,15 @@ class FleetRun:
         down = sum(1 for u in self.record.uavs if u.landed_s is not None)
         heard, decoded = self.tallies.get(GROUND, (0, 0))
         share = f"{decoded / heard:6.1%}" if heard else "   -  "
+        fleet_s, vehicle_s = self._time_kept
+        for n in self.nodes:
+            if n is not None:
+                f, v = n.time_kept()
+                fleet_s, vehicle_s = fleet_s + f, vehicle_s + v
+        kept = f"{vehicle_s / fleet_s:5.3f}" if fleet_s > 0 else "  -  "
         return (f"window {'on ' if self.window else 'off'} sim {now:6.0f} s  up {up:2d}  "
                 f"landed {down:2d}/{self.scn.n_uavs}  decoded {share}  "
-                f"sim/wall {now / max(wall_s, 1e-9):4.2f}  min sep "
+                f"sim/wall {now / max(wall_s, 1e-9):4.2f} (vehicles kept {kept})  min sep "
                 f"{self.record.min_separation_m:5.1f} m")
 
 
@@ -420,8 +455,14 @@ def write_outputs(out_dir: Path, records: list[FleetRecord], config: dict[str, A
     out_dir.mkdir(parents=True, exist_ok=True)
     stats = config.get("stats", [None] * len(records))
     held = config.get("plan_counts_max", [None] * len(records))
-    doc = {"config": {k: v for k, v in config.items() if k not in ("stats", "plan_counts_max")},
-           "runs": [record_json(r, s, h) for r, s, h in zip(records, stats, held, strict=True)]}
+    events = config.get("events", [None] * len(records))
+    extra = ("stats", "plan_counts_max", "events")
+    runs = [record_json(r, s, h) for r, s, h in zip(records, stats, held, strict=True)]
+    doc = {"config": {k: v for k, v in config.items() if k not in extra}, "runs": runs}
+    for run, ev in zip(runs, events, strict=True):
+        if ev is not None:  # each UAV's service events (plans, uploads, re-plans, failures)
+            for u, e in zip(run["uavs"], ev, strict=True):
+                u["events"] = e
     path = out_dir / "report.json"
     tmp = path.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(doc, indent=1, default=_json_default) + "\n", encoding="utf-8")
@@ -484,12 +525,13 @@ def run_fleet(opts: FleetOptions, stream: TextIO | None = None
     progress = Progress(stream)
     quiet_vehicles()
     scn = build_scenario(opts.uavs, opts.seed, launch_window_s=opts.launch_window_s)
-    records, stats, held = [], [], []
+    records, stats, held, events = [], [], [], []
     for window in opts.windows:
         run = FleetRun(scn, opts, window, progress)
         records.append(run.run())
         stats.append(run.stats)
         held.append(run.plan_counts_max)
+        events.append(run.events)
         progress.end()
         st = run.stats
         shares = ", ".join(f"{m} {q.decoded_share:.1%}"
@@ -499,8 +541,10 @@ def run_fleet(opts: FleetOptions, stream: TextIO | None = None
                  f"CPU {st.cpu_s:.0f} s), squitters decoded {shares}, min separation "
                  f"{run.record.min_separation_m:.1f} m, {len(run.record.conflicts)} "
                  f"conflicts, RSS {st.rss_start_mib:.0f} -> {st.rss_end_mib:.0f} MiB")
+        if st.interrupted:
+            break
     config = {**asdict(opts), "pairs": [[p.start_m, p.goal_m] for p in scn.pairs],
-              "stats": stats, "plan_counts_max": held}
+              "stats": stats, "plan_counts_max": held, "events": events}
     path = write_outputs(opts.out_dir, records, config)
     progress(f"report -> {path}")
     return records, stats, path
