@@ -53,7 +53,8 @@ def main(argv: list[str] | None = None) -> int:
           f"over the fleet's: 1.000 = the machine kept up)")
     print(f"CPU {st.cpu_s:.1f} s (user+sys), {st.cpu_s / st.wall_s:.2f} cores on average")
     print(f"loop pass p95 {st.pass_p95_s * 1000:.0f} ms (aim 50 ms), worst overrun "
-          f"{st.behind_s:.2f} s; late bursts {st.late_bursts} of {st.bursts}")
+          f"{st.behind_s:.2f} s; late bursts {st.late_bursts} of {st.bursts}; channel decoded "
+          f"at most {st.channel_behind_s:.1f} sim s behind now")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"RSS start {st.rss_start_mib:.0f} MiB, end {st.rss_end_mib:.0f} MiB, "
           f"peak {peak:.0f} MiB")

@@ -6,7 +6,9 @@ then waits for the GIL at every numpy or numba call (each releases it, and anoth
 it). In a process of its own the rendering and decoding run on their own interpreter (and,
 on a machine with a free core, on that core). The loop hands over each pass's bursts with
 the antennas' positions and gets back the frames of the pass before: one pass late, well
-within the channel's lag.
+within the channel's lag. When the worker cannot keep up (the machine is loaded), the loop
+goes on and hands over the bursts gathered meanwhile at the next chance: the decoded
+pictures fall behind, and the run says by how much (RunStats.channel_behind_s).
 """
 
 from __future__ import annotations
@@ -84,9 +86,14 @@ class ChannelProcess:
         self._outstanding = False
         self.samples = 0
 
+    def ready(self) -> bool:
+        """True when the worker has answered the last request (or none is out)."""
+        return not self._outstanding or self._conn.poll(0)
+
     def exchange(self, req: Request) -> Reply | None:
-        """Send req; return the reply to the one before (None the first time). Waits if the
-        worker is still on the one before: a channel that cannot keep up slows the loop."""
+        """Send req; return the reply to the one before (None the first time). Call it when
+        ready(): a channel that cannot keep up then falls behind (its frames come later, the
+        pictures go stale) without stopping the fleet's loop."""
         reply = self._collect()
         self._conn.send(req)
         self._outstanding = True

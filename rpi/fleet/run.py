@@ -96,6 +96,9 @@ class RunStats:
     broadcasts: int = 0
     failed: int = 0  # UAVs whose service found no route or stopped
     interrupted: bool = False  # Ctrl-C ended the run
+    # Most sim seconds between now and the newest decoded frame the channel had delivered
+    # (lag_s plus one loop pass when the channel's process keeps up).
+    channel_behind_s: float = 0.0
     # The vehicles' own sim time over the fleet's, summed over the UAVs: 1.0 when every
     # vehicle kept the sim clock (the machine kept up), less when vehicles were starved.
     vehicle_time_kept: float = 0.0
@@ -166,6 +169,7 @@ class FleetRun:
         self._last_counts = np.zeros(scn.airspace.n_cells)
         self._horizon_done = -np.inf  # the channel is decoded up to here
         self._pending: list[Burst] = []  # bursts not yet decoded (sent after the horizon)
+        self._backlog: list[Burst] = []  # before the horizon, waiting for the channel's process
         self._pass_s: deque[float] = deque(maxlen=20_000)
         # At each sample: the largest count any flying UAV's service plans with (its
         # counts(): its own picture and the broadcast) - from what was decoded only.
@@ -255,11 +259,16 @@ class FleetRun:
             if ant is not None and not np.isnan(pos[k]).any():
                 ant.pos_m = (float(pos[k][0]), float(pos[k][1]), float(pos[k][2]))
         assert self.channel is not None
-        reply = self.channel.exchange(Request(ready, horizon, self._antennas(), self._retire))
-        self._retire = []
-        if reply is not None:
-            self._apply(reply, self._asked_until)
-        self._asked_until = horizon
+        self._backlog += ready
+        if self.channel.ready():
+            reply = self.channel.exchange(Request(self._backlog, horizon, self._antennas(),
+                                                  self._retire))
+            self._backlog, self._retire = [], []
+            if reply is not None:
+                self._apply(reply, self._asked_until)
+                self.stats.channel_behind_s = max(self.stats.channel_behind_s,
+                                                  now - self._asked_until)
+            self._asked_until = horizon
         if "ground" in self.opts.modes and horizon >= self._next_broadcast:
             self._next_broadcast = horizon + 1.0
             ports = [n.broadcast_port for n in self.nodes
@@ -302,10 +311,10 @@ class FleetRun:
     def _flush_channel(self) -> None:
         """The end of the run: decode what the receivers still hold."""
         assert self.channel is not None
-        for reply in self.channel.finish(Request(self._pending, np.inf, self._antennas(),
-                                                 self._retire)):
+        for reply in self.channel.finish(Request(self._backlog + self._pending, np.inf,
+                                                 self._antennas(), self._retire)):
             self._apply(reply, self.clock.now())
-        self._pending = []
+        self._pending, self._backlog = [], []
 
     def _track_uploads(self, now: float) -> None:
         """Each mission the service uploaded: the first route, then every in-flight update."""
