@@ -41,6 +41,45 @@ class UavTrack:
     landed_s: float | None = None
 
 
+class ErrorPool:
+    """Every picture error of a run, pooled in log-spaced bins (1 cm to 100 km, 2.3 % wide),
+    so the run's median and 95th percentile need no list that grows with the run."""
+
+    EDGES_M = np.geomspace(0.01, 1e5, 701)
+
+    def __init__(self) -> None:
+        # bin 0: under 1 cm; bin k: EDGES_M[k-1]..EDGES_M[k]; the last: over 100 km
+        self.counts = np.zeros(len(self.EDGES_M) + 1, dtype=np.int64)
+
+    @property
+    def n(self) -> int:
+        return int(self.counts.sum())
+
+    def add(self, errors_m: np.ndarray) -> None:
+        e = np.asarray(errors_m, float).ravel()
+        e = e[np.isfinite(e)]
+        if e.size:
+            self.counts += np.bincount(np.searchsorted(self.EDGES_M, e, side="right"),
+                                       minlength=len(self.counts))
+
+    def quantile(self, q: float) -> float:
+        """The q-quantile (0..1), interpolated in its bin (geometrically); NaN when empty."""
+        n = self.n
+        if n == 0:
+            return float("nan")
+        cum = np.cumsum(self.counts)
+        k = int(np.searchsorted(cum, q * n, side="left"))
+        k = min(k, len(self.counts) - 1)
+        if k == 0:
+            return float(self.EDGES_M[0])
+        if k == len(self.counts) - 1:
+            return float(self.EDGES_M[-1])
+        lo, hi = self.EDGES_M[k - 1], self.EDGES_M[k]
+        before = cum[k - 1]
+        frac = (q * n - before) / self.counts[k] if self.counts[k] else 0.0
+        return float(lo * (hi / lo) ** min(max(frac, 0.0), 1.0))
+
+
 @dataclass
 class Squitters:
     """One receiver mode's tally: squitters that reached its antennas, and those decoded."""
@@ -77,6 +116,14 @@ class FleetRecord:
         self.conflicts: list[Conflict] = []
         self.wall_s = 0.0  # set by the runner at the end
         self.sim_s = 0.0
+        # Added for the report (all optional for the runner; filled by the methods below).
+        self.airborne: list[int] = []  # UAVs flying at each tick
+        self.picture_error_p95_m: dict[str, list[float]] = {m: [] for m in modes}
+        self.picture_error_pool: dict[str, ErrorPool] = {m: ErrorPool() for m in modes}
+        # (t_s, heard, decoded) cumulative, from `tally`
+        self.squitter_t: dict[str, list[tuple[float, int, int]]] = {m: [] for m in modes}
+        self.rss_t: list[tuple[float, float]] = []  # (t_s, rss_mib), from `memory`
+        self.separation_t_m: list[float] = []  # closest pair at each tick (NaN: < 2 flying)
 
     def planned(self, uav: int, t_s: float, waypoints_m: np.ndarray, *, replan: bool) -> None:
         """A route uploaded: the first one, or an in-flight update."""
@@ -112,25 +159,45 @@ class FleetRecord:
                 self.decoded_max[m].append(float(np.max(c)) if c.size else 0.0)
             e = np.asarray(picture_errors_m[m], float)
             self.picture_error_m[m].append(float(np.median(e)) if e.size else float("nan"))
+            self.picture_error_p95_m[m].append(float(np.percentile(e, 95)) if e.size
+                                               else float("nan"))
+            self.picture_error_pool[m].add(e)
         flying = ~np.isnan(true_pos_m).any(axis=1)
+        self.airborne.append(int(np.count_nonzero(flying)))
         for i in np.flatnonzero(flying):
             p = true_pos_m[i]
             self.uavs[i].flown_t_s.append(t_s)
             self.uavs[i].flown_m.append((float(p[0]), float(p[1]), float(p[2])))
         self._separation(t_s, true_pos_m, flying)
 
+    def tally(self, t_s: float, mode: str, *, heard: int, decoded: int) -> None:
+        """Optional, once a tick: `mode`'s squitter tally so far (cumulative), for the decoded
+        share over time. It also sets `squitters[mode]`, so a runner that calls it need not."""
+        if mode not in self.squitters:
+            raise ValueError(f"mode: {mode!r} is not one of this record's {self.modes}")
+        if heard < 0 or decoded < 0:
+            raise ValueError(f"heard, decoded: a tally cannot be negative, got {heard}, {decoded}")
+        self.squitter_t[mode].append((float(t_s), int(heard), int(decoded)))
+        self.squitters[mode] = Squitters(int(heard), int(decoded))
+
+    def memory(self, t_s: float, rss_mib: float) -> None:
+        """Optional: the process's resident memory at t_s (for the report's flat-memory check)."""
+        self.rss_t.append((float(t_s), float(rss_mib)))
+
     def _separation(self, t_s: float, pos_m: np.ndarray, flying: np.ndarray) -> None:
         idx = np.flatnonzero(flying)
         if len(idx) < 2:
+            self.separation_t_m.append(float("nan"))
             return
         p = pos_m[idx]
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
         iu = np.triu_indices(len(idx), 1)
         k = int(np.argmin(d[iu]))
         dmin = float(d[iu][k])
+        self.separation_t_m.append(dmin)
         if dmin < self.min_separation_m:
             self.min_separation_m = dmin
             self.min_separation_at = (t_s, int(idx[iu[0][k]]), int(idx[iu[1][k]]))
-        for a, b in zip(iu[0], iu[1], strict=True):
-            if d[a, b] < self.margin_m:
-                self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(d[a, b])))
+        for c in np.flatnonzero(d[iu] < self.margin_m):  # only the close pairs, not all N^2/2
+            a, b = iu[0][c], iu[1][c]
+            self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(d[a, b])))
