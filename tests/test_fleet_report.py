@@ -7,9 +7,12 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 
+import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
+from planner.airspace import Airspace, table3_airspace
+from planner.sim import SimConfig, random_pairs, takeoff_times
 from rpi.fleet.record import ErrorPool, FleetRecord
 from rpi.fleet.report import (
     PAPER_UAVS,
@@ -18,6 +21,7 @@ from rpi.fleet.report import (
     run_name,
     write_report,
 )
+from rpi.plots import plot_fleet
 
 Path3 = Callable[[float], np.ndarray | None]
 N_CELLS = 4
@@ -274,3 +278,82 @@ def test_error_pool_quantiles() -> None:
 
 def test_run_names() -> None:
     assert run_name(_crossing(window=False, modes=("onboard",))) == "window_off.onboard"
+
+
+def _paper_fleet(window: bool, modes: tuple[str, ...] = ("ground",), n_uavs: int = 50,
+                 seed: int = 1) -> tuple[FleetRecord, Airspace]:
+    """planner.sim's Figs. 12-13 set-up (Table 3 airspace, 5 start/goal sets, take-offs over
+    200 s, 5 m/s), each UAV on the straight line to its goal; the decoded counts miss a UAV
+    now and then (onboard more often), the picture errors are a few metres."""
+    rng = np.random.default_rng(seed)
+    air = table3_airspace(rng)
+    cfg = SimConfig(n_uavs=n_uavs)
+    pairs = random_pairs(air, cfg.n_pairs, cfg.min_cells_apart, rng)
+    takeoffs = takeoff_times(cfg, rng)
+    starts = np.array([pairs[i % len(pairs)].start_m for i in range(n_uavs)])
+    goals = np.array([pairs[i % len(pairs)].goal_m for i in range(n_uavs)])
+    rec = FleetRecord(icaos=[0xA10000 + i for i in range(n_uavs)], starts_m=starts,
+                      goals_m=goals, takeoffs_s=takeoffs, n_cells=air.n_cells, margin_m=2.0,
+                      window=window, modes=modes)
+    length = np.linalg.norm(goals - starts, axis=1)
+    lands = takeoffs + length / cfg.speed_mps
+    for i in range(n_uavs):
+        rec.planned(i, takeoffs[i], np.linspace(starts[i], goals[i], 10), replan=False)
+        if i % 3 == 0:
+            mid = (starts[i] + goals[i]) / 2 + np.array([40.0, -40.0, 0.0])
+            rec.planned(i, takeoffs[i] + 30, np.array([starts[i], mid, goals[i]]), replan=True)
+    heard = dict.fromkeys(modes, 0)
+    dec = dict.fromkeys(modes, 0)
+    for t in np.arange(0.0, float(lands.max()) + 2.0, 1.0):
+        f = np.clip((t - takeoffs) / np.maximum(lands - takeoffs, 1e-9), 0, 1)
+        pos = starts + (goals - starts) * f[:, None]
+        flying = (t >= takeoffs) & (t <= lands)
+        pos[~flying] = np.nan
+        truth = np.bincount(air.cells_of(pos[flying]) - 1, minlength=air.n_cells) \
+            if flying.any() else np.zeros(air.n_cells, int)
+        counts: dict[str, np.ndarray] = {}
+        errs: dict[str, np.ndarray] = {}
+        for m, miss in zip(modes, (0.03, 0.06), strict=False):
+            c = truth - rng.binomial(truth, miss)
+            counts[m] = c if m == "ground" else np.where(flying[:, None], c[None, :], np.nan)
+            errs[m] = rng.gamma(2.0, 1.5, int(flying.sum()))
+            n_sent = int(4.6 * flying.sum())
+            heard[m] += n_sent
+            dec[m] += n_sent - int(rng.binomial(n_sent, miss))
+        rec.tick(float(t), true_pos_m=pos, true_counts=truth, decoded_counts=counts,
+                 picture_errors_m=errs)
+        for m in modes:
+            rec.tally(float(t), m, heard=heard[m], decoded=dec[m])
+        for i in np.flatnonzero(flying & (t + 1 > lands)):
+            rec.landed(int(i), float(t))
+    rec.sim_s, rec.wall_s = float(lands.max()), float(lands.max()) / 1.4
+    return rec, air
+
+
+def test_figures_are_written_and_show_something(tmp_path) -> None:
+    on, air = _paper_fleet(True, n_uavs=20)  # 50 look the same, at twice the time
+    off, _ = _paper_fleet(False, modes=("ground", "onboard"), n_uavs=20)
+    paths = plot_fleet(tmp_path, [on, off], airspace=air)
+    names = [p.name for p in paths]
+    assert names == ["fleet_occupancy.png", "fleet_picture.png", "fleet_separation.png",
+                     "fleet_tracks_window_on_ground.png",
+                     "fleet_tracks_window_off_ground_onboard.png"]
+    for p in paths:
+        img = mpimg.imread(p)
+        assert img.shape[0] > 300 and img.shape[1] > 500, p.name
+        # Non-trivial: many colours, and not a blank page (most pixels white at most).
+        rgb = (img[..., :3] * 255).astype(np.uint32)
+        packed = (rgb[..., 0] << 16) | (rgb[..., 1] << 8) | rgb[..., 2]
+        assert len(np.unique(packed)) > 50, p.name
+        assert np.mean(img[..., :3] < 0.99) > 0.02, p.name
+    rep = build_report([on, off], {"uavs": 20})
+    assert rep["runs"][0]["occupancy"]["true"]["peak"] >= 2
+
+
+def test_figures_of_a_run_with_no_ticks(tmp_path) -> None:
+    empty = FleetRecord(icaos=[1, 2], starts_m=np.zeros((2, 3)), goals_m=np.ones((2, 3)),
+                        takeoffs_s=np.zeros(2), n_cells=4, margin_m=2.0, window=True,
+                        modes=("ground", "onboard"))
+    assert len(plot_fleet(tmp_path, [empty])) == 4
+    with pytest.raises(ValueError, match="records"):
+        plot_fleet(tmp_path, [])
