@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
+from dataclasses import dataclass
 
 import matplotlib.image as mpimg
 import numpy as np
@@ -97,6 +98,14 @@ def _crossing(dz_m: float = 1.0, **kw) -> FleetRecord:
     over (50, 0) at t=10 s, sqrt(50 + dz^2) m apart one second either side."""
     return _record([_line((0, 0, 50), (5, 0, 0), 0, 20),
                     _line((50, -50, 50 + dz_m), (0, 5, 0), 0, 20)], **kw)
+
+
+@dataclass
+class RunCost:
+    """A runner's dataclass in the config (as the engine's per-run costs)."""
+
+    cpu_s: float
+    passes: int
 
 
 def _target(report: dict, key: str) -> dict:
@@ -219,13 +228,14 @@ def test_start_goal_sets_group_uavs_that_share_them() -> None:
 
 def test_report_json_round_trips(tmp_path) -> None:
     recs = [_crossing(1.0), _crossing(1.0, window=False, modes=("ground", "onboard"))]
-    config = {"uavs": 2, "seed": 3, "out": tmp_path, "receivers": ("ground",)}
+    config = {"uavs": 2, "seed": 3, "out": tmp_path, "receivers": ("ground",),
+              "cost": RunCost(np.float32(1.5), 7)}
     path = write_report(tmp_path / "out", recs, config)
     assert path.name == "report.json"
     back = json.loads(path.read_text())
     assert back == json.loads(json.dumps(build_report(recs, config)))
     assert back["config"] == {"uavs": 2, "seed": 3, "out": str(tmp_path),
-                              "receivers": ["ground"]}
+                              "receivers": ["ground"], "cost": {"cpu_s": 1.5, "passes": 7}}
     assert [r["name"] for r in back["runs"]] == ["window_on.ground",
                                                 "window_off.ground+onboard"]
     assert not list((tmp_path / "out").glob(".report.*"))  # no temporary file left

@@ -117,13 +117,17 @@ class FleetRecord:
         self.wall_s = 0.0  # set by the runner at the end
         self.sim_s = 0.0
         # Added for the report (all optional for the runner; filled by the methods below).
+        self.cpu_s = float("nan")  # user+sys of the run, when the runner measures it
         self.airborne: list[int] = []  # UAVs flying at each tick
         self.picture_error_p95_m: dict[str, list[float]] = {m: [] for m in modes}
         self.picture_error_pool: dict[str, ErrorPool] = {m: ErrorPool() for m in modes}
         # (t_s, heard, decoded) cumulative, from `tally`
         self.squitter_t: dict[str, list[tuple[float, int, int]]] = {m: [] for m in modes}
         self.rss_t: list[tuple[float, float]] = []  # (t_s, rss_mib), from `memory`
-        self.separation_t_m: list[float] = []  # closest pair at each tick (NaN: < 2 flying)
+        # The closest pair at each tick, over every separation check since the one before
+        # (NaN: fewer than two flying).
+        self.separation_t_m: list[float] = []
+        self._closest_since_tick_m = float("inf")
 
     def planned(self, uav: int, t_s: float, waypoints_m: np.ndarray, *, replan: bool) -> None:
         """A route uploaded: the first one, or an in-flight update."""
@@ -169,6 +173,9 @@ class FleetRecord:
             self.uavs[i].flown_t_s.append(t_s)
             self.uavs[i].flown_m.append((float(p[0]), float(p[1]), float(p[2])))
         self._separation(t_s, true_pos_m, flying)
+        closest = self._closest_since_tick_m
+        self.separation_t_m.append(closest if np.isfinite(closest) else float("nan"))
+        self._closest_since_tick_m = float("inf")
 
     def tally(self, t_s: float, mode: str, *, heard: int, decoded: int) -> None:
         """Optional, once a tick: `mode`'s squitter tally so far (cumulative), for the decoded
@@ -187,14 +194,13 @@ class FleetRecord:
     def _separation(self, t_s: float, pos_m: np.ndarray, flying: np.ndarray) -> None:
         idx = np.flatnonzero(flying)
         if len(idx) < 2:
-            self.separation_t_m.append(float("nan"))
             return
         p = pos_m[idx]
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
         iu = np.triu_indices(len(idx), 1)
         k = int(np.argmin(d[iu]))
         dmin = float(d[iu][k])
-        self.separation_t_m.append(dmin)
+        self._closest_since_tick_m = min(self._closest_since_tick_m, dmin)
         if dmin < self.min_separation_m:
             self.min_separation_m = dmin
             self.min_separation_at = (t_s, int(idx[iu[0][k]]), int(idx[iu[1][k]]))

@@ -8,6 +8,7 @@ NaN and infinities (a quantity that was never measured) are written as null.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import os
@@ -59,7 +60,7 @@ def run_report(record: FleetRecord) -> dict[str, Any]:
         "name": run_name(record), "window": record.window, "modes": list(record.modes),
         "n_uavs": len(record.uavs), "n_cells": record.n_cells, "margin_m": record.margin_m,
         "ticks": len(record.t_s), "sim_s": record.sim_s, "wall_s": record.wall_s,
-        "sim_per_wall": sim_per_wall, "landed": landed,
+        "sim_per_wall": sim_per_wall, "cpu_s": record.cpu_s, "landed": landed,
         "occupancy": occupancy(record),
         "squitters": squitters(record),
         "picture_error_m": picture_error(record),
@@ -359,10 +360,12 @@ def _hex(icao: int) -> str:
 
 
 def _clean(x: Any, where: str = "report") -> Any:
-    """JSON-ready: floats that are NaN or infinite become None; numpy scalars, arrays, tuples
-    and paths become plain values; anything else is an error naming its key."""
+    """JSON-ready: floats that are NaN or infinite become None; numpy scalars, arrays, tuples,
+    paths and dataclasses become plain values; anything else is an error naming its key."""
     if isinstance(x, dict):
         return {str(k): _clean(v, f"{where}.{k}") for k, v in x.items()}
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return _clean(dataclasses.asdict(x), where)
     if isinstance(x, (list, tuple)):
         return [_clean(v, where) for v in x]
     if isinstance(x, np.ndarray):
