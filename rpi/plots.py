@@ -109,6 +109,12 @@ def plot_fleet_capacity(path: str | Path, results: dict[int, dict[str, dict[str,
     import matplotlib.pyplot as plt
 
     sizes = sorted(results)
+    need = ("decoded_share", "age_median_s", "age_p95_s")
+    for n in sizes:
+        for mode in MODE_STYLE:
+            missing = [k for k in need if k not in results[n].get(mode, {})]
+            if missing:
+                raise ValueError(f"results[{n}][{mode!r}]: missing {', '.join(missing)}")
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 4.6))
     for mode, (colour, marker, label) in MODE_STYLE.items():
         label = f"{label} (sampled UAVs)" if mode == "onboard" else label
@@ -147,7 +153,7 @@ def plot_fleet_capacity(path: str | Path, results: dict[int, dict[str, dict[str,
     ax2.text(sizes[0], duration_s * 0.8, "never located", fontsize=8, color="grey")
     ax2.set_title("Staleness of the traffic picture")
     ax2.grid(alpha=0.3, which="both")
-    ax2.legend(loc="upper left", fontsize=8, bbox_to_anchor=(1.02, 1.0))
+    ax2.legend(loc="upper left", fontsize=8, bbox_to_anchor=(1.02, 1.0), handlelength=3.5)
     fig.suptitle("1090 MHz capacity: UAVs at 1 W, DO-260B rates, Table 3 airspace, 2.4 Msps cu8")
     fig.tight_layout()
     out = Path(path)

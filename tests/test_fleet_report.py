@@ -22,7 +22,7 @@ from rpi.fleet.report import (
     run_name,
     write_report,
 )
-from rpi.plots import plot_fleet
+from rpi.plots import plot_fleet, plot_fleet_capacity
 
 Path3 = Callable[[float], np.ndarray | None]
 N_CELLS = 4
@@ -367,3 +367,17 @@ def test_figures_of_a_run_with_no_ticks(tmp_path) -> None:
     assert len(plot_fleet(tmp_path, [empty])) == 4
     with pytest.raises(ValueError, match="records"):
         plot_fleet(tmp_path, [])
+
+
+def test_capacity_plot_has_both_modes(tmp_path) -> None:
+    def point(share: float, age: float) -> dict[str, float]:
+        return {"decoded_share": share, "age_median_s": age, "age_p95_s": 3 * age,
+                "occupancy": 0.03}
+
+    results = {n: {"ground": point(1 - n / 2000, 0.2 + n / 2000),
+                   "onboard": point(1 - n / 1800, 0.2 + n / 1800)} for n in (10, 50, 200)}
+    path = plot_fleet_capacity(tmp_path / "cap.png", results, 20.0)
+    assert mpimg.imread(path).shape[1] > 800
+    del results[50]["onboard"]["age_p95_s"]
+    with pytest.raises(ValueError, match=r"results\[50\]\['onboard'\]: missing age_p95_s"):
+        plot_fleet_capacity(tmp_path / "cap2.png", results, 20.0)
