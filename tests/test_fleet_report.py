@@ -381,3 +381,23 @@ def test_capacity_plot_has_both_modes(tmp_path) -> None:
     del results[50]["onboard"]["age_p95_s"]
     with pytest.raises(ValueError, match=r"results\[50\]\['onboard'\]: missing age_p95_s"):
         plot_fleet_capacity(tmp_path / "cap2.png", results, 20.0)
+
+
+def test_a_close_pass_between_ticks_counts_in_the_next_tick() -> None:
+    rec = FleetRecord(icaos=[1, 2], starts_m=np.zeros((2, 3)), goals_m=np.ones((2, 3)),
+                      takeoffs_s=np.zeros(2), n_cells=1, margin_m=2.0, window=True,
+                      modes=("ground",))
+
+    def tick(t: float, gap_m: float) -> None:
+        pos = np.array([[0.0, 0.0, 50.0], [gap_m, 0.0, 50.0]])
+        rec.tick(t, true_pos_m=pos, true_counts=np.array([2]),
+                 decoded_counts={"ground": np.array([2.0])},
+                 picture_errors_m={"ground": np.array([1.0, 1.0])})
+
+    tick(0.0, 30.0)
+    rec.check_separation(0.5, np.array([[0.0, 0.0, 50.0], [1.5, 0.0, 50.0]]))
+    tick(1.0, 30.0)
+    tick(2.0, 30.0)
+    sep = build_report([rec], {})["runs"][0]["separation"]
+    assert sep["min_per_tick_m"] == [30.0, 1.5, 30.0]
+    assert (sep["min_m"], sep["t_s"]) == (1.5, 0.5)

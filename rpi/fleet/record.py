@@ -177,6 +177,12 @@ class FleetRecord:
         self.separation_t_m.append(closest if np.isfinite(closest) else float("nan"))
         self._closest_since_tick_m = float("inf")
 
+    def check_separation(self, t_s: float, true_pos_m: np.ndarray) -> None:
+        """Separation only, between samples (the runner checks it more often than it ticks,
+        so a close pass between two samples is not missed). NaN rows: not flying."""
+        pos = np.asarray(true_pos_m, float)
+        self._separation(t_s, pos, ~np.isnan(pos).any(axis=1))
+
     def tally(self, t_s: float, mode: str, *, heard: int, decoded: int) -> None:
         """Optional, once a tick: `mode`'s squitter tally so far (cumulative), for the decoded
         share over time. It also sets `squitters[mode]`, so a runner that calls it need not."""
@@ -198,12 +204,14 @@ class FleetRecord:
         p = pos_m[idx]
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
         iu = np.triu_indices(len(idx), 1)
-        k = int(np.argmin(d[iu]))
-        dmin = float(d[iu][k])
-        self._closest_since_tick_m = min(self._closest_since_tick_m, dmin)
+        du = d[iu]
+        k = int(np.argmin(du))
+        dmin = float(du[k])
         if dmin < self.min_separation_m:
             self.min_separation_m = dmin
             self.min_separation_at = (t_s, int(idx[iu[0][k]]), int(idx[iu[1][k]]))
-        for c in np.flatnonzero(d[iu] < self.margin_m):  # only the close pairs, not all N^2/2
-            a, b = iu[0][c], iu[1][c]
-            self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(d[a, b])))
+        # Only the pairs under the margin are visited (the runner checks many times a second).
+        for j in np.flatnonzero(du < self.margin_m):
+            a, b = iu[0][j], iu[1][j]
+            self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(du[j])))
+        self._closest_since_tick_m = min(self._closest_since_tick_m, dmin)
