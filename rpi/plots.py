@@ -300,6 +300,9 @@ def _fleet_picture(path: Path, records: list[FleetRecord]) -> Path:
                         label=f"{mlabel}, {win}: median {_num(pool.quantile(0.5), '.1f')} m")
                 er.plot(t, p95, ls=ls, lw=0.6, color=colour, alpha=0.45,
                         label=f"{mlabel}, {win}: 95th pct {_num(pool.quantile(0.95), '.1f')} m")
+    spans = [(r.t_s[0], r.t_s[-1]) for r in records if len(r.t_s) > 1]
+    if spans:  # a run's total alone is a level line: over the runs' time, not 0..1
+        sh.set_xlim(min(a for a, _ in spans), max(b for _, b in spans))
     sh.axhline(100 * TARGET_GROUND_DECODED_SHARE, color="grey", ls=":", lw=0.8,
                label=f"target, ground: {TARGET_GROUND_DECODED_SHARE:.0%}")
     lows = [v for line in sh.get_lines() for v in np.asarray(line.get_ydata(), float)

@@ -231,7 +231,7 @@ def test_report_json_round_trips(tmp_path) -> None:
     config = {"uavs": 2, "seed": 3, "out": tmp_path, "receivers": ("ground",),
               "cost": RunCost(np.float32(1.5), 7)}
     path = write_report(tmp_path / "out", recs, config)
-    assert path.name == "report.json"
+    assert path.name == "report.json" and path.stat().st_mode & 0o777 == 0o644
     back = json.loads(path.read_text())
     assert back == json.loads(json.dumps(build_report(recs, config)))
     assert back["config"] == {"uavs": 2, "seed": 3, "out": str(tmp_path),

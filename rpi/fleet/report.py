@@ -305,6 +305,7 @@ def write_report(out_dir: str | Path, records: Sequence[FleetRecord],
     try:
         with os.fdopen(fd, "w") as f:
             f.write(text + "\n")
+        os.chmod(tmp, 0o644)  # mkstemp makes it private; the report is an ordinary file
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
