@@ -165,16 +165,18 @@ def plot_fleet_capacity(path: str | Path, results: dict[int, dict[str, dict[str,
 
 # --- `adsb-bridge fleet`: the figures of one invocation's runs -------------------------------
 
-FLEET_FIGURES = ("fleet_occupancy.png", "fleet_picture.png", "fleet_separation.png")
+FLEET_FIGURES = ("fleet_occupancy.png", "fleet_cells.png", "fleet_picture.png",
+                 "fleet_separation.png")
 WINDOW_LABEL = {True: "SSP + sliding window", False: "fixed route"}  # planner.plots' colours
 MODE_LINE = {"ground": "--", "onboard": ":"}
 
 
 def plot_fleet(out_dir: str | Path, records: list[FleetRecord],
                airspace: Airspace | None = None) -> list[Path]:
-    """Every figure of a fleet run into out_dir: max UAVs per cell over time (Figs. 12-13),
-    decoded share and picture error, separation, and one top view of the tracks per run
-    (fleet_tracks_<run>.png; over the airspace's cells and buildings when given)."""
+    """Every figure of a fleet run into out_dir: max UAVs per cell over time (Fig. 12) and per
+    cell (Fig. 13), decoded share and picture error, separation, and one top view of the
+    tracks per run (fleet_tracks_<run>.png; over the airspace's cells and buildings if
+    given)."""
     from rpi.fleet.report import run_name
 
     if not records:
@@ -182,8 +184,9 @@ def plot_fleet(out_dir: str | Path, records: list[FleetRecord],
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = [_fleet_occupancy(out / FLEET_FIGURES[0], records),
-             _fleet_picture(out / FLEET_FIGURES[1], records),
-             _fleet_separation(out / FLEET_FIGURES[2], records)]
+             _fleet_cells(out / FLEET_FIGURES[1], records),
+             _fleet_picture(out / FLEET_FIGURES[2], records),
+             _fleet_separation(out / FLEET_FIGURES[3], records)]
     for r in records:
         name = run_name(r).replace(".", "_").replace("+", "_")
         paths.append(_fleet_tracks(out / f"fleet_tracks_{name}.png", r, airspace))
@@ -264,6 +267,65 @@ def _fleet_occupancy(path: Path, records: list[FleetRecord]) -> Path:
     bars.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=8)
     fig.suptitle(f"{len(records[0].uavs)} UAVs: cell occupancy with and without the sliding "
                  "window, from what was decoded beside the truth")
+    return _fleet_save(fig, path)
+
+
+def _fleet_cells(path: Path, records: list[FleetRecord]) -> Path:
+    """Fig. 13 of the fleet: the most UAVs seen at once in each cell some UAV entered, per run
+    (bars: the truth; black marks: each mode's decoded counts), and how those maxima spread
+    over the cells used."""
+    from matplotlib.ticker import MaxNLocator
+
+    from planner.plots import colour_of
+
+    plt = _pyplot()
+    fig, (cells, hist) = plt.subplots(2, 1, figsize=(13, 7.5))
+    true = np.array([r.true_max_per_cell for r in records], float)
+    used = np.flatnonzero(true.max(axis=0) > 0) if true.size else np.array([], int)
+    pos = np.arange(len(used))
+    width = 0.8 / len(records)
+    top = int(true.max()) if true.size else 0
+    for k, r in enumerate(records):
+        label = f"{WINDOW_LABEL[r.window]} ({'+'.join(r.modes)})"
+        colour = colour_of(WINDOW_LABEL[r.window])
+        x = pos + (k - (len(records) - 1) / 2) * width
+        cells.bar(x, true[k, used], width=width * 0.95, color=colour, alpha=0.75,
+                  label=f"{label}: truth")
+        for m in r.modes:
+            dec = np.asarray(r.decoded_max_per_cell[m], float)
+            cells.plot(x, dec[used], "_" if m == "ground" else "x", ms=7, mew=1.5, color="k",
+                       label=f"{label}: decoded, {MODE_STYLE.get(m, ('', '', m))[2]}")
+            top = max(top, int(dec.max()) if dec.size else 0)
+    cells.set_xticks(pos, [str(n + 1) for n in used], fontsize=6, rotation=90)
+    cells.set_xlabel("cell number (cells some UAV entered)")
+    cells.set_ylabel("most UAVs at once")
+    cells.yaxis.set_major_locator(MaxNLocator(integer=True))
+    cells.set_title("Fig. 13: occupancy of the cells used")
+    cells.grid(alpha=0.3, axis="y")
+    _outside_legend(cells)
+    counts = np.arange(1, top + 1)
+    n_src = sum(1 + len(r.modes) for r in records)
+    width = 0.8 / max(1, n_src)
+    i = 0
+    for r in records:
+        colour = colour_of(WINDOW_LABEL[r.window])
+        sources = [("truth", np.asarray(r.true_max_per_cell, float), "")] + [
+            (f"decoded, {MODE_STYLE.get(m, ('', '', m))[2]}",
+             np.asarray(r.decoded_max_per_cell[m], float), "//" if m == "ground" else "..")
+            for m in r.modes]
+        for what, mx, hatch in sources:
+            h = [np.count_nonzero(mx == c) for c in counts]
+            hist.bar(counts + (i - (n_src - 1) / 2) * width, h, width=width,
+                     color=colour, alpha=0.75, hatch=hatch, edgecolor="white",
+                     label=f"{WINDOW_LABEL[r.window]}, {what} "
+                           f"({np.count_nonzero(mx)} cells)")
+            i += 1
+    hist.set_xticks(counts)
+    hist.set_xlabel("most UAVs at once in a cell")
+    hist.set_ylabel("cells")
+    hist.set_title("How the cells' maxima spread")
+    hist.grid(alpha=0.3, axis="y")
+    _outside_legend(hist)
     return _fleet_save(fig, path)
 
 

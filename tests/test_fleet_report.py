@@ -145,13 +145,17 @@ def test_a_long_encounter_is_one_encounter() -> None:
 def test_counts_decoded_as_the_truth_differ_by_zero() -> None:
     rec = _crossing(modes=("ground", "onboard"), decoded_bias={"onboard": 1})
     occ = build_report([rec], {})["runs"][0]["occupancy"]
-    assert occ["true"]["peak"] == 2.0  # both in cell 1 (x >= 50, y < 0) at t = 10 s
+    assert occ["true"]["peak"] == 2.0  # both in cell 3 (x >= 50, y >= 0) at t = 10 s
     g, o = occ["decoded"]["ground"], occ["decoded"]["onboard"]
     assert g["series"] == occ["true"]["series"]
     assert g["minus_true"] == {"mean": 0.0, "mean_abs": 0.0, "max_abs": 0.0}
     assert o["minus_true"]["mean"] == 1.0 and o["peak"] == 3.0
     assert occ["busy_from_s"] == 0.0 and occ["busy_to_s"] == 20.0
     assert len(occ["t_s"]) == 21 == len(occ["true"]["series"])
+    # Fig. 13: UAV 0 crosses cells 2 and 3, UAV 1 cells 1 and 3, together in 3 at t = 10 s.
+    cells = occ["per_cell"]
+    assert cells["true"] == [0.0, 1.0, 1.0, 2.0] == cells["decoded"]["ground"]
+    assert cells["decoded"]["onboard"] == [1.0, 2.0, 2.0, 3.0] and cells["cells_used"] == 3
 
 
 def test_mean_over_the_busy_part_leaves_the_idle_ticks_out() -> None:
@@ -345,7 +349,8 @@ def test_figures_are_written_and_show_something(tmp_path) -> None:
     off, _ = _paper_fleet(False, modes=("ground", "onboard"), n_uavs=20)
     paths = plot_fleet(tmp_path, [on, off], airspace=air)
     names = [p.name for p in paths]
-    assert names == ["fleet_occupancy.png", "fleet_picture.png", "fleet_separation.png",
+    assert names == ["fleet_occupancy.png", "fleet_cells.png", "fleet_picture.png",
+                     "fleet_separation.png",
                      "fleet_tracks_window_on_ground.png",
                      "fleet_tracks_window_off_ground_onboard.png"]
     for p in paths:
@@ -364,7 +369,7 @@ def test_figures_of_a_run_with_no_ticks(tmp_path) -> None:
     empty = FleetRecord(icaos=[1, 2], starts_m=np.zeros((2, 3)), goals_m=np.ones((2, 3)),
                         takeoffs_s=np.zeros(2), n_cells=4, margin_m=2.0, window=True,
                         modes=("ground", "onboard"))
-    assert len(plot_fleet(tmp_path, [empty])) == 4
+    assert len(plot_fleet(tmp_path, [empty])) == 5
     with pytest.raises(ValueError, match="records"):
         plot_fleet(tmp_path, [])
 

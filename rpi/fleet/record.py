@@ -118,6 +118,9 @@ class FleetRecord:
         self.sim_s = 0.0
         # Added for the report (all optional for the runner; filled by the methods below).
         self.cpu_s = float("nan")  # user+sys of the run, when the runner measures it
+        # Most UAVs seen at once in each cell over the run (Fig. 13), truth and decoded.
+        self.true_max_per_cell = np.zeros(n_cells)
+        self.decoded_max_per_cell: dict[str, np.ndarray] = {m: np.zeros(n_cells) for m in modes}
         self.airborne: list[int] = []  # UAVs flying at each tick
         self.picture_error_p95_m: dict[str, list[float]] = {m: [] for m in modes}
         self.picture_error_pool: dict[str, ErrorPool] = {m: ErrorPool() for m in modes}
@@ -154,6 +157,7 @@ class FleetRecord:
         """
         self.t_s.append(t_s)
         self.true_max.append(int(np.max(true_counts)) if len(true_counts) else 0)
+        self._cell_max(self.true_max_per_cell, np.asarray(true_counts, float))
         for m in self.modes:
             c = np.asarray(decoded_counts[m], float)
             if c.ndim == 2:  # one row per UAV: the largest count any flying UAV plans with
@@ -161,6 +165,7 @@ class FleetRecord:
                 self.decoded_max[m].append(float(np.max(rows)) if rows.size else 0.0)
             else:
                 self.decoded_max[m].append(float(np.max(c)) if c.size else 0.0)
+            self._cell_max(self.decoded_max_per_cell[m], c)
             e = np.asarray(picture_errors_m[m], float)
             self.picture_error_m[m].append(float(np.median(e)) if e.size else float("nan"))
             self.picture_error_p95_m[m].append(float(np.percentile(e, 95)) if e.size
@@ -196,6 +201,14 @@ class FleetRecord:
     def memory(self, t_s: float, rss_mib: float) -> None:
         """Optional: the process's resident memory at t_s (for the report's flat-memory check)."""
         self.rss_t.append((float(t_s), float(rss_mib)))
+
+    @staticmethod
+    def _cell_max(into: np.ndarray, counts: np.ndarray) -> None:
+        """Fold one tick's counts per cell ((n_cells,), or one row per UAV) into `into`."""
+        rows = counts.reshape(-1, counts.shape[-1]) if counts.size else counts
+        rows = rows[~np.isnan(rows).all(axis=1)] if rows.size else rows
+        if rows.size and rows.shape[-1] == len(into):
+            np.fmax(into, np.nanmax(rows, axis=0), out=into)
 
     def _separation(self, t_s: float, pos_m: np.ndarray, flying: np.ndarray) -> None:
         idx = np.flatnonzero(flying)

@@ -94,7 +94,8 @@ def occupancy(record: FleetRecord) -> dict[str, Any]:
     out: dict[str, Any] = {"t_s": _decimate(t, len(t), "first"),
                            "busy_from_s": float(t[busy][0]) if busy.any() else None,
                            "busy_to_s": float(t[busy][-1]) if busy.any() else None,
-                           "true": _series_summary(truth, busy), "decoded": {}}
+                           "true": _series_summary(truth, busy), "decoded": {},
+                           "per_cell": per_cell(record)}
     for m in record.modes:
         dec = np.asarray(record.decoded_max[m], float)
         summary = _series_summary(dec, busy)
@@ -105,6 +106,15 @@ def occupancy(record: FleetRecord) -> dict[str, Any]:
             "max_abs": float(np.max(np.abs(d))) if d.size else None}
         out["decoded"][m] = summary
     return out
+
+
+def per_cell(record: FleetRecord) -> dict[str, Any]:
+    """Fig. 13: the most UAVs seen at once in each cell over the run (cell n at index n-1),
+    from the truth and from each mode's decoded counts, and the cells some UAV entered."""
+    true = np.asarray(record.true_max_per_cell, float)
+    return {"true": true.tolist(), "cells_used": int(np.count_nonzero(true)),
+            "decoded": {m: np.asarray(record.decoded_max_per_cell[m], float).tolist()
+                        for m in record.modes}}
 
 
 def _series_summary(v: np.ndarray, busy: np.ndarray) -> dict[str, Any]:
