@@ -209,6 +209,16 @@ def _fleet_save(fig, path: Path) -> Path:
     return path
 
 
+def _label(ax, xlabel: str, ylabel: str, title: str, *, axis: str = "both",
+           which: str = "major") -> None:
+    """Labels, title, a light grid and the legend outside the axes (right of them)."""
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(alpha=0.3, axis=axis, which=which)
+    _outside_legend(ax)
+
+
 def _outside_legend(ax, **kw) -> None:
     handles, labels = ax.get_legend_handles_labels()
     if handles:
@@ -297,12 +307,9 @@ def _fleet_cells(path: Path, records: list[FleetRecord]) -> Path:
                        label=f"{label}: decoded, {MODE_STYLE.get(m, ('', '', m))[2]}")
             top = max(top, int(dec.max()) if dec.size else 0)
     cells.set_xticks(pos, [str(n + 1) for n in used], fontsize=6, rotation=90)
-    cells.set_xlabel("cell number (cells some UAV entered)")
-    cells.set_ylabel("most UAVs at once")
     cells.yaxis.set_major_locator(MaxNLocator(integer=True))
-    cells.set_title("Fig. 13: occupancy of the cells used")
-    cells.grid(alpha=0.3, axis="y")
-    _outside_legend(cells)
+    _label(cells, "cell number (cells some UAV entered)", "most UAVs at once",
+           "Fig. 13: occupancy of the cells used", axis="y")
     counts = np.arange(1, top + 1)
     n_src = sum(1 + len(r.modes) for r in records)
     width = 0.8 / max(1, n_src)
@@ -321,11 +328,8 @@ def _fleet_cells(path: Path, records: list[FleetRecord]) -> Path:
                            f"({np.count_nonzero(mx)} cells)")
             i += 1
     hist.set_xticks(counts)
-    hist.set_xlabel("most UAVs at once in a cell")
-    hist.set_ylabel("cells")
-    hist.set_title("How the cells' maxima spread")
-    hist.grid(alpha=0.3, axis="y")
-    _outside_legend(hist)
+    _label(hist, "most UAVs at once in a cell", "cells", "How the cells' maxima spread",
+           axis="y")
     return _fleet_save(fig, path)
 
 
@@ -370,17 +374,11 @@ def _fleet_picture(path: Path, records: list[FleetRecord]) -> Path:
     lows = [v for line in sh.get_lines() for v in np.asarray(line.get_ydata(), float)
             if np.isfinite(v)]
     sh.set_ylim(max(0.0, min(lows, default=0.0) - 5.0), 101)
-    sh.set_xlabel("sim time (s)")
-    sh.set_ylabel("squitters decoded in each second (%)")
-    sh.set_title("Share of the squitters heard that were decoded")
-    sh.grid(alpha=0.3)
-    _outside_legend(sh)
+    _label(sh, "sim time (s)", "squitters decoded in each second (%)",
+           "Share of the squitters heard that were decoded")
     er.set_yscale("log")
-    er.set_xlabel("sim time (s)")
-    er.set_ylabel("horizontal error against the truth (m)")
-    er.set_title("Traffic picture's position error (faint: 95th percentile)")
-    er.grid(alpha=0.3, which="both")
-    _outside_legend(er)
+    _label(er, "sim time (s)", "horizontal error against the truth (m)",
+           "Traffic picture's position error (faint: 95th percentile)", which="both")
     fig.suptitle(f"{len(records[0].uavs)} UAVs on one 1090 MHz channel: what the receivers saw")
     return _fleet_save(fig, path)
 
@@ -409,11 +407,8 @@ def _fleet_separation(path: Path, records: list[FleetRecord]) -> Path:
     margin = records[0].margin_m
     ax.axhline(margin, color="k", ls=":", lw=1.0, label=f"planner's margin {margin:g} m")
     ax.set_yscale("log")
-    ax.set_xlabel("sim time (s)")
-    ax.set_ylabel("closest pair of flying UAVs (m)")
-    ax.set_title("Minimum pairwise separation (true positions)")
-    ax.grid(alpha=0.3, which="both")
-    _outside_legend(ax)
+    _label(ax, "sim time (s)", "closest pair of flying UAVs (m)",
+           "Minimum pairwise separation (true positions)", which="both")
     return _fleet_save(fig, path)
 
 
@@ -463,12 +458,9 @@ def _fleet_tracks(path: Path, record: FleetRecord, airspace: Airspace | None) ->
     ax.plot([], [], "s", color="0.6", mec="k", label="start")
     ax.plot([], [], "*", color="0.6", mec="k", ms=12, label="goal")
     ax.set_aspect("equal")
-    ax.set_xlabel("x east (m)")
-    ax.set_ylabel("y north (m)")
     under = "" if airspace is None else "\n(grey: buildings, darker taller; the cell grid)"
-    ax.set_title(f"{run_name(record)}: {len(record.uavs)} UAVs, planned, re-planned and flown"
-                 + under)
-    _outside_legend(ax)
+    _label(ax, "x east (m)", "y north (m)",
+           f"{run_name(record)}: {len(record.uavs)} UAVs, planned, re-planned and flown" + under)
     return _fleet_save(fig, path)
 
 
