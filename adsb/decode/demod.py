@@ -973,24 +973,70 @@ def _stage1_offsets(sp: float) -> tuple[int, int, int, int, int, int, int, int, 
             int(round(7.4 * sp)))
 
 
+# Stage-1 codes (_stage1_codes): bit 0, the pulse sum and the first pulse pass; bit 1, the
+# quiet parts are low against the pulses.
+S1_PULSES = 1
+S1_QUIET = 2
+
+
+@njit(cache=True)
+def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: KernelParams,
+                  codes: np.ndarray, k0: int) -> None:
+    # The stage-1 code of samples s0 .. s0+n-1 (one noise block: one threshold) into
+    # codes[k0:k0+n]. No branch and unsigned indices (numba checks a signed index for
+    # wrap-around), so the loop is vectorised: ~2 ns a sample instead of ~17 per sample
+    # tested one by one, where each test passes at random in noise (unpredictable branches).
+    one = np.uint64(1)
+    o0 = np.uint64(off[0])
+    o1 = np.uint64(off[1])
+    o2 = np.uint64(off[2])
+    o3 = np.uint64(off[3])
+    g0 = np.uint64(off[4])
+    g1 = np.uint64(off[5])
+    g2 = np.uint64(off[6])
+    g3 = np.uint64(off[7])
+    g4 = np.uint64(off[8])
+    g5 = np.uint64(off[9])
+    sum_thr = p.stage1_sum * thr
+    gap_k = p.stage1_gap * 6.0
+    base = np.uint64(s0)
+    kb = np.uint64(k0)
+    for j in range(n):
+        i = base + np.uint64(j)
+        q0 = max(m[i + o0], m[i + o0 + one])
+        q1 = max(m[i + o1], m[i + o1 + one])
+        q2 = max(m[i + o2], m[i + o2 + one])
+        q3 = max(m[i + o3], m[i + o3 + one])
+        qs = q0 + q1 + q2 + q3
+        gq = m[i + g0] + m[i + g1] + m[i + g2] + m[i + g3] + m[i + g4] + m[i + g5]
+        pulses = (not qs < sum_thr) & (not q0 < thr)
+        quiet = not gq * 4.0 > gap_k * qs
+        codes[kb + np.uint64(j)] = np.uint8(pulses) | (np.uint8(quiet) << np.uint8(1))
+
+
+@njit(cache=True)
+def _stage1_codes(m: np.ndarray, start: int, last: int, off: tuple, noise: np.ndarray,
+                  p: KernelParams) -> np.ndarray:
+    """Stage 1 of every sample in [start, last) at once: codes[s - start] (S1_PULSES,
+    S1_QUIET), the threshold stage1_k noise means of the sample's noise block."""
+    codes = np.zeros(max(last - start, 0), np.uint8)
+    s = start
+    while s < last:
+        b = s // NOISE_BLOCK
+        e = min(last, (b + 1) * NOISE_BLOCK)
+        _stage1_block(m, s, e - s, off, p.stage1_k * noise[b], p, codes, s - start)
+        s = e
+    return codes
+
+
 @njit(cache=True, inline="always")
-def _stage1(m: np.ndarray, s: int, off: tuple, thr: float, on_tail: bool,
-            p: KernelParams) -> bool:
-    # The four pulses (each the larger of two samples) must sum to stage1_sum * thr, the
-    # first must clear thr, and (unless on a decoded frame's tail, whose pulses fill them)
-    # the six quiet-part samples must be low against the pulses: this stops most hits
-    # inside other frames' data. In noise each test alone passes at random (an
-    # unpredictable branch); so all are computed and combined into one branch, which ~3 %
-    # of samples pass.
-    q0 = max(m[s + off[0]], m[s + off[0] + 1])
-    q1 = max(m[s + off[1]], m[s + off[1] + 1])
-    q2 = max(m[s + off[2]], m[s + off[2] + 1])
-    q3 = max(m[s + off[3]], m[s + off[3] + 1])
-    qs = q0 + q1 + q2 + q3
-    gq = (m[s + off[4]] + m[s + off[5]] + m[s + off[6]] + m[s + off[7]] + m[s + off[8]]
-          + m[s + off[9]])
-    return ((not qs < p.stage1_sum * thr) & (not q0 < thr)
-            & (on_tail | (not gq * 4.0 > p.stage1_gap * 6.0 * qs)))
+def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
+    # The four pulses (each the larger of two samples) must sum to stage1_sum times the
+    # threshold, the first must clear it, and (unless on a decoded frame's tail, whose
+    # pulses fill them) the six quiet-part samples must be low against the pulses: this
+    # stops most hits inside other frames' data. ~3 % of noise samples pass.
+    c = codes[k]
+    return (c & S1_PULSES) != 0 and (on_tail or (c & S1_QUIET) != 0)
 
 
 @njit(cache=True)
@@ -1424,9 +1470,13 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     soft_hi = -1.0
     s = start
     last = min(stop, m.size - int((PREAMBLE_US + 112.0) * sp) - 3)
+    s1 = _stage1_codes(m, start, last, off, noise, p)
     while s < last:
+        if (s1[s - start] & S1_PULSES) == 0:  # most samples: a quick skip
+            s += 1
+            continue
         on_tail = (s < busy_end) | ((soft_lo <= s) & (s < soft_hi))
-        if not _stage1(m, s, off, p.stage1_k * noise[s // NOISE_BLOCK], on_tail, p):
+        if not _stage1(s1, s - start, on_tail):
             s += 1
             continue
         stats[3] += 1
