@@ -1536,7 +1536,8 @@ SYNC_LEVEL = 3.0  # a sync-word candidate's first data chip pair over this many 
 @njit(cache=True)
 def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> int:
     # The DF of a frame whose data starts at a if it is 11, 17 or 18 and its first 5 bits
-    # are lit (their pulses average SYNC_LEVEL noise means); else 0.
+    # are lit (their pulses average SYNC_LEVEL noise means); else 0. A start is given up
+    # at the first bit that fits none of 01011, 10001, 10010 (nearly every start).
     df = 0
     hi = 0.0
     for j in range(5):
@@ -1545,6 +1546,9 @@ def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> 
         f2 = _integ(c, m, x + chip, x + 2 * chip)
         df = (df << 1) | (1 if f1 > f2 else 0)
         hi += max(f1, f2)
+        if ((j == 1 and (df == 0 or df == 3)) or (j == 2 and df != 2 and df != 4)
+                or (j == 3 and df != 5 and df != 8 and df != 9)):
+            return 0
     if (df != 11 and df != 17 and df != 18) or hi < 5 * SYNC_LEVEL * nl * chip:
         return 0
     return df
@@ -1581,11 +1585,23 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     maxout = out_msg.shape[0]
     nout = nout0
     msg = np.zeros(14, np.uint8)
+    # The first byte of every address in the table: a start whose address (bits 8-31)
+    # begins with another byte cannot be known, and bits 8-15 tell it (nearly every start
+    # that gets that far).
+    top = np.zeros(256, np.bool_)
+    for k in range(keys.size):
+        if keys[k] >= 0:
+            top[(keys[k] >> 16) & 0xFF] = True
     nb = busy_lo.size
     ib = 0
     p = start
     lim = min(stop, n - int((PREAMBLE_US + 112) * sp) - 2)
     while p < lim:
+        while ib < nb and busy_hi[ib] <= p:
+            ib += 1
+        if ib < nb and busy_lo[ib] <= p:
+            p = max(p + 1, int(math.ceil(busy_hi[ib])))
+            continue
         a = p + d0
         ia = int(a)
         nl = noise[min(ia // NOISE_BLOCK, noise.size - 1)]
@@ -1593,20 +1609,19 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
         if max(m[ia], m[min(int(a + chip), n - 1)]) < SYNC_LEVEL * nl:
             p += 1
             continue
-        while ib < nb and busy_hi[ib] <= p:
-            ib += 1
-        if ib < nb and busy_lo[ib] <= p:
-            p = max(p + 1, int(math.ceil(busy_hi[ib])))
-            continue
         df = _sync_df(c, m, a, chip, nl)
         if df == 0:
             p += 1
             continue
-        # The address first: it needs only the first 32 bits, and nearly every start that
-        # gets this far fails it.
+        # The address next: its first byte, then the rest of the first 32 bits.
         for k in range(14):
             msg[k] = 0
-        _slice_chips(c, m, a, chip, 0, 32, msg)
+        _slice_chips(c, m, a, chip, 8, 16, msg)
+        if not top[msg[1]]:
+            p += 1
+            continue
+        _slice_chips(c, m, a, chip, 0, 8, msg)
+        _slice_chips(c, m, a, chip, 16, 32, msg)
         if (df == 18 and (msg[0] & 7) != 0  # DF18 CF != 0 carries no ICAO address
                 or not _icao_known(ic, _icao_of(msg), t0_s + p / rate_hz)):
             p += 1
