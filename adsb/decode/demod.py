@@ -1169,28 +1169,28 @@ def _slice_phase(c: np.ndarray, m: np.ndarray, t0: float, sp: float, df_spill: f
 @njit(cache=True, inline="always")
 def _spill_look(w: Slicer, nbits: int, spill: float) -> None:
     # Re-slice with the neighbours' spill taken off (the last look's decisions stand for
-    # the neighbours) into w.work, w.conf and w.bits.
+    # the neighbours) into w.work, w.conf and w.bits (in place: the last look's decision
+    # of the bit before is kept aside before it is overwritten).
     chip_lo = w.chip_lo
     chip_hi = w.chip_hi
     bits = w.bits
-    bits_new = w.bits_new
     conf = w.conf
     work = w.work
+    before = 1  # the last look's decision of bit j - 1 (none before bit 0)
     for j in range(nbits):
         lo = chip_lo[j]
         hi = chip_hi[j]
-        if j > 0 and bits[j - 1] == 0:
+        if j > 0 and before == 0:
             lo -= spill
         if j + 1 < nbits and bits[j + 1] == 1:
             hi -= spill
         b = 1 if lo > hi else 0
-        bits_new[j] = b
+        before = bits[j]
+        bits[j] = b
         conf[j] = abs(lo - hi)
         if j % 8 == 0:
             work[j >> 3] = 0
         work[j >> 3] |= np.uint8(b << (7 - (j & 7)))
-    for j in range(nbits):
-        bits[j] = bits_new[j]
 
 
 @njit(cache=True, inline="always")
@@ -1208,10 +1208,12 @@ def _judge_phase(w: Slicer, nbits: int, lev: float, relaxed: bool, weak: bool, s
     msg = w.msg
     fixpos = w.fixpos
     for j in range(nbits):
-        bits[j] = 1 if chip_lo[j] > chip_hi[j] else 0
-    work[:] = msg
-    for j in range(nbits):
-        conf[j] = abs(chip_lo[j] - chip_hi[j])
+        lo = chip_lo[j]
+        hi = chip_hi[j]
+        bits[j] = 1 if lo > hi else 0
+        conf[j] = abs(lo - hi)
+    for k in range(14):
+        work[k] = msg[k]
     sc, fix = _score(work, tabs, ic, t_s, fixpos)
     if fix > 0 and weak and not _weak_bits(conf, nbits, fixpos, p.repair_rank):
         sc = S_NONE
