@@ -1567,6 +1567,37 @@ def _slice_chips(c: np.ndarray, m: np.ndarray, a: float, chip: float, j0: int, j
             msg[j >> 3] |= np.uint8(0x80 >> (j & 7))
 
 
+@njit(cache=True)
+def _gate_block(m: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
+                gate: np.ndarray, k0: int) -> None:
+    # The header-search gate of starts p0 .. p0+n-1 (one noise block: one threshold) into
+    # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse. No branch and
+    # unsigned indices, so the loop is vectorised.
+    base = np.uint64(p0)
+    ua = np.uint64(oa)
+    ub = np.uint64(ob)
+    kb = np.uint64(k0)
+    for j in range(n):
+        i = base + np.uint64(j)
+        gate[kb + np.uint64(j)] = not max(m[i + ua], m[i + ub]) < thr
+
+
+@njit(cache=True)
+def _gate_codes(m: np.ndarray, start: int, lim: int, oa: int, ob: int,
+                noise: np.ndarray) -> np.ndarray:
+    """The gate of every start in [start, lim) at once (gate[p - start]), the threshold
+    SYNC_LEVEL noise means of the block of sample p + oa."""
+    gate = np.zeros(max(lim - start, 0), np.bool_)
+    p = start
+    last_b = noise.size - 1
+    while p < lim:
+        b = (p + oa) // NOISE_BLOCK
+        e = lim if b >= last_b else min(lim, (b + 1) * NOISE_BLOCK - oa)
+        _gate_block(m, p, e - p, oa, ob, SYNC_LEVEL * noise[min(b, last_b)], gate, p - start)
+        p = e
+    return gate
+
+
 @njit(_INT(_F32, _F64, _INT, _INT, _FLT, _F32, _FLT, _FLT, _U32, _I64, _F64, _FLT, _F64, _F64,
            _U8_2, _F64, _F64, _INT), cache=True, nogil=True)
 def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, times, ttl,
@@ -1598,7 +1629,20 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     ib = 0
     p = start
     lim = min(stop, n - int((PREAMBLE_US + 112) * sp) - 2)
+    # The gate of all starts at once (_gate_codes) when int(p + d0) = p + int(d0) for
+    # every start p, and so for bit 0's second chip: when the fractions are clear of the
+    # rounding of p + d0 (under 1e-6 for p < 2^31). Otherwise start by start below only.
+    oa = int(d0)
+    ob = int(d0 + chip)
+    fa = d0 - oa
+    fb = (d0 + chip) - ob
+    fast = (0 <= start and lim < (1 << 31) and (fa == 0.0 or 1e-6 < fa < 1.0 - 1e-6)
+            and ((fa == 0.0 and fb == 0.0) or 1e-6 < fb < 1.0 - 1e-6))
+    gate = _gate_codes(m, start, lim, oa, ob, noise) if fast else np.zeros(0, np.bool_)
     while p < lim:
+        if fast and not gate[p - start]:  # most starts: a quick skip
+            p += 1
+            continue
         while ib < nb and busy_hi[ib] <= p:
             ib += 1
         if ib < nb and busy_lo[ib] <= p:
