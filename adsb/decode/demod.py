@@ -973,24 +973,70 @@ def _stage1_offsets(sp: float) -> tuple[int, int, int, int, int, int, int, int, 
             int(round(7.4 * sp)))
 
 
+# Stage-1 codes (_stage1_codes): bit 0, the pulse sum and the first pulse pass; bit 1, the
+# quiet parts are low against the pulses.
+S1_PULSES = 1
+S1_QUIET = 2
+
+
+@njit(cache=True)
+def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: KernelParams,
+                  codes: np.ndarray, k0: int) -> None:
+    # The stage-1 code of samples s0 .. s0+n-1 (one noise block: one threshold) into
+    # codes[k0:k0+n]. No branch and unsigned indices (numba checks a signed index for
+    # wrap-around), so the loop is vectorised: ~2 ns a sample instead of ~17 per sample
+    # tested one by one, where each test passes at random in noise (unpredictable branches).
+    one = np.uint64(1)
+    o0 = np.uint64(off[0])
+    o1 = np.uint64(off[1])
+    o2 = np.uint64(off[2])
+    o3 = np.uint64(off[3])
+    g0 = np.uint64(off[4])
+    g1 = np.uint64(off[5])
+    g2 = np.uint64(off[6])
+    g3 = np.uint64(off[7])
+    g4 = np.uint64(off[8])
+    g5 = np.uint64(off[9])
+    sum_thr = p.stage1_sum * thr
+    gap_k = p.stage1_gap * 6.0
+    base = np.uint64(s0)
+    kb = np.uint64(k0)
+    for j in range(n):
+        i = base + np.uint64(j)
+        q0 = max(m[i + o0], m[i + o0 + one])
+        q1 = max(m[i + o1], m[i + o1 + one])
+        q2 = max(m[i + o2], m[i + o2 + one])
+        q3 = max(m[i + o3], m[i + o3 + one])
+        qs = q0 + q1 + q2 + q3
+        gq = m[i + g0] + m[i + g1] + m[i + g2] + m[i + g3] + m[i + g4] + m[i + g5]
+        pulses = (not qs < sum_thr) & (not q0 < thr)
+        quiet = not gq * 4.0 > gap_k * qs
+        codes[kb + np.uint64(j)] = np.uint8(pulses) | (np.uint8(quiet) << np.uint8(1))
+
+
+@njit(cache=True)
+def _stage1_codes(m: np.ndarray, start: int, last: int, off: tuple, noise: np.ndarray,
+                  p: KernelParams) -> np.ndarray:
+    """Stage 1 of every sample in [start, last) at once: codes[s - start] (S1_PULSES,
+    S1_QUIET), the threshold stage1_k noise means of the sample's noise block."""
+    codes = np.zeros(max(last - start, 0), np.uint8)
+    s = start
+    while s < last:
+        b = s // NOISE_BLOCK
+        e = min(last, (b + 1) * NOISE_BLOCK)
+        _stage1_block(m, s, e - s, off, p.stage1_k * noise[b], p, codes, s - start)
+        s = e
+    return codes
+
+
 @njit(cache=True, inline="always")
-def _stage1(m: np.ndarray, s: int, off: tuple, thr: float, on_tail: bool,
-            p: KernelParams) -> bool:
-    # The four pulses (each the larger of two samples) must sum to stage1_sum * thr, the
-    # first must clear thr, and (unless on a decoded frame's tail, whose pulses fill them)
-    # the six quiet-part samples must be low against the pulses: this stops most hits
-    # inside other frames' data. In noise each test alone passes at random (an
-    # unpredictable branch); so all are computed and combined into one branch, which ~3 %
-    # of samples pass.
-    q0 = max(m[s + off[0]], m[s + off[0] + 1])
-    q1 = max(m[s + off[1]], m[s + off[1] + 1])
-    q2 = max(m[s + off[2]], m[s + off[2] + 1])
-    q3 = max(m[s + off[3]], m[s + off[3] + 1])
-    qs = q0 + q1 + q2 + q3
-    gq = (m[s + off[4]] + m[s + off[5]] + m[s + off[6]] + m[s + off[7]] + m[s + off[8]]
-          + m[s + off[9]])
-    return ((not qs < p.stage1_sum * thr) & (not q0 < thr)
-            & (on_tail | (not gq * 4.0 > p.stage1_gap * 6.0 * qs)))
+def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
+    # The four pulses (each the larger of two samples) must sum to stage1_sum times the
+    # threshold, the first must clear it, and (unless on a decoded frame's tail, whose
+    # pulses fill them) the six quiet-part samples must be low against the pulses: this
+    # stops most hits inside other frames' data. ~3 % of noise samples pass.
+    c = codes[k]
+    return (c & S1_PULSES) != 0 and (on_tail or (c & S1_QUIET) != 0)
 
 
 @njit(cache=True)
@@ -1123,28 +1169,28 @@ def _slice_phase(c: np.ndarray, m: np.ndarray, t0: float, sp: float, df_spill: f
 @njit(cache=True, inline="always")
 def _spill_look(w: Slicer, nbits: int, spill: float) -> None:
     # Re-slice with the neighbours' spill taken off (the last look's decisions stand for
-    # the neighbours) into w.work, w.conf and w.bits.
+    # the neighbours) into w.work, w.conf and w.bits (in place: the last look's decision
+    # of the bit before is kept aside before it is overwritten).
     chip_lo = w.chip_lo
     chip_hi = w.chip_hi
     bits = w.bits
-    bits_new = w.bits_new
     conf = w.conf
     work = w.work
+    before = 1  # the last look's decision of bit j - 1 (none before bit 0)
     for j in range(nbits):
         lo = chip_lo[j]
         hi = chip_hi[j]
-        if j > 0 and bits[j - 1] == 0:
+        if j > 0 and before == 0:
             lo -= spill
         if j + 1 < nbits and bits[j + 1] == 1:
             hi -= spill
         b = 1 if lo > hi else 0
-        bits_new[j] = b
+        before = bits[j]
+        bits[j] = b
         conf[j] = abs(lo - hi)
         if j % 8 == 0:
             work[j >> 3] = 0
         work[j >> 3] |= np.uint8(b << (7 - (j & 7)))
-    for j in range(nbits):
-        bits[j] = bits_new[j]
 
 
 @njit(cache=True, inline="always")
@@ -1162,10 +1208,12 @@ def _judge_phase(w: Slicer, nbits: int, lev: float, relaxed: bool, weak: bool, s
     msg = w.msg
     fixpos = w.fixpos
     for j in range(nbits):
-        bits[j] = 1 if chip_lo[j] > chip_hi[j] else 0
-    work[:] = msg
-    for j in range(nbits):
-        conf[j] = abs(chip_lo[j] - chip_hi[j])
+        lo = chip_lo[j]
+        hi = chip_hi[j]
+        bits[j] = 1 if lo > hi else 0
+        conf[j] = abs(lo - hi)
+    for k in range(14):
+        work[k] = msg[k]
     sc, fix = _score(work, tabs, ic, t_s, fixpos)
     if fix > 0 and weak and not _weak_bits(conf, nbits, fixpos, p.repair_rank):
         sc = S_NONE
@@ -1424,9 +1472,13 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     soft_hi = -1.0
     s = start
     last = min(stop, m.size - int((PREAMBLE_US + 112.0) * sp) - 3)
+    s1 = _stage1_codes(m, start, last, off, noise, p)
     while s < last:
+        if (s1[s - start] & S1_PULSES) == 0:  # most samples: a quick skip
+            s += 1
+            continue
         on_tail = (s < busy_end) | ((soft_lo <= s) & (s < soft_hi))
-        if not _stage1(m, s, off, p.stage1_k * noise[s // NOISE_BLOCK], on_tail, p):
+        if not _stage1(s1, s - start, on_tail):
             s += 1
             continue
         stats[3] += 1
@@ -1486,7 +1538,8 @@ SYNC_LEVEL = 3.0  # a sync-word candidate's first data chip pair over this many 
 @njit(cache=True)
 def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> int:
     # The DF of a frame whose data starts at a if it is 11, 17 or 18 and its first 5 bits
-    # are lit (their pulses average SYNC_LEVEL noise means); else 0.
+    # are lit (their pulses average SYNC_LEVEL noise means); else 0. A start is given up
+    # at the first bit that fits none of 01011, 10001, 10010 (nearly every start).
     df = 0
     hi = 0.0
     for j in range(5):
@@ -1495,6 +1548,9 @@ def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> 
         f2 = _integ(c, m, x + chip, x + 2 * chip)
         df = (df << 1) | (1 if f1 > f2 else 0)
         hi += max(f1, f2)
+        if ((j == 1 and (df == 0 or df == 3)) or (j == 2 and df != 2 and df != 4)
+                or (j == 3 and df != 5 and df != 8 and df != 9)):
+            return 0
     if (df != 11 and df != 17 and df != 18) or hi < 5 * SYNC_LEVEL * nl * chip:
         return 0
     return df
@@ -1509,6 +1565,37 @@ def _slice_chips(c: np.ndarray, m: np.ndarray, a: float, chip: float, j0: int, j
         x = a + 2 * j * chip
         if _integ(c, m, x, x + chip) > _integ(c, m, x + chip, x + 2 * chip):
             msg[j >> 3] |= np.uint8(0x80 >> (j & 7))
+
+
+@njit(cache=True)
+def _gate_block(m: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
+                gate: np.ndarray, k0: int) -> None:
+    # The header-search gate of starts p0 .. p0+n-1 (one noise block: one threshold) into
+    # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse. No branch and
+    # unsigned indices, so the loop is vectorised.
+    base = np.uint64(p0)
+    ua = np.uint64(oa)
+    ub = np.uint64(ob)
+    kb = np.uint64(k0)
+    for j in range(n):
+        i = base + np.uint64(j)
+        gate[kb + np.uint64(j)] = not max(m[i + ua], m[i + ub]) < thr
+
+
+@njit(cache=True)
+def _gate_codes(m: np.ndarray, start: int, lim: int, oa: int, ob: int,
+                noise: np.ndarray) -> np.ndarray:
+    """The gate of every start in [start, lim) at once (gate[p - start]), the threshold
+    SYNC_LEVEL noise means of the block of sample p + oa."""
+    gate = np.zeros(max(lim - start, 0), np.bool_)
+    p = start
+    last_b = noise.size - 1
+    while p < lim:
+        b = (p + oa) // NOISE_BLOCK
+        e = lim if b >= last_b else min(lim, (b + 1) * NOISE_BLOCK - oa)
+        _gate_block(m, p, e - p, oa, ob, SYNC_LEVEL * noise[min(b, last_b)], gate, p - start)
+        p = e
+    return gate
 
 
 @njit(_INT(_F32, _F64, _INT, _INT, _FLT, _F32, _FLT, _FLT, _U32, _I64, _F64, _FLT, _F64, _F64,
@@ -1531,16 +1618,29 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     maxout = out_msg.shape[0]
     nout = nout0
     msg = np.zeros(14, np.uint8)
+    # The first byte of every address in the table: a start whose address (bits 8-31)
+    # begins with another byte cannot be known, and bits 8-15 tell it (nearly every start
+    # that gets that far).
+    top = np.zeros(256, np.bool_)
+    for k in range(keys.size):
+        if keys[k] >= 0:
+            top[(keys[k] >> 16) & 0xFF] = True
     nb = busy_lo.size
     ib = 0
     p = start
     lim = min(stop, n - int((PREAMBLE_US + 112) * sp) - 2)
+    # The gate of all starts at once (_gate_codes) when int(p + d0) = p + int(d0) for
+    # every start p, and so for bit 0's second chip: when the fractions are clear of the
+    # rounding of p + d0 (under 1e-6 for p < 2^31). Otherwise start by start below only.
+    oa = int(d0)
+    ob = int(d0 + chip)
+    fa = d0 - oa
+    fb = (d0 + chip) - ob
+    fast = (0 <= start and lim < (1 << 31) and (fa == 0.0 or 1e-6 < fa < 1.0 - 1e-6)
+            and ((fa == 0.0 and fb == 0.0) or 1e-6 < fb < 1.0 - 1e-6))
+    gate = _gate_codes(m, start, lim, oa, ob, noise) if fast else np.zeros(0, np.bool_)
     while p < lim:
-        a = p + d0
-        ia = int(a)
-        nl = noise[min(ia // NOISE_BLOCK, noise.size - 1)]
-        # Cheap gate: bit 0 has a pulse in one of its chips.
-        if max(m[ia], m[min(int(a + chip), n - 1)]) < SYNC_LEVEL * nl:
+        if fast and not gate[p - start]:  # most starts: a quick skip
             p += 1
             continue
         while ib < nb and busy_hi[ib] <= p:
@@ -1548,15 +1648,26 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
         if ib < nb and busy_lo[ib] <= p:
             p = max(p + 1, int(math.ceil(busy_hi[ib])))
             continue
+        a = p + d0
+        ia = int(a)
+        nl = noise[min(ia // NOISE_BLOCK, noise.size - 1)]
+        # Cheap gate: bit 0 has a pulse in one of its chips.
+        if max(m[ia], m[min(int(a + chip), n - 1)]) < SYNC_LEVEL * nl:
+            p += 1
+            continue
         df = _sync_df(c, m, a, chip, nl)
         if df == 0:
             p += 1
             continue
-        # The address first: it needs only the first 32 bits, and nearly every start that
-        # gets this far fails it.
+        # The address next: its first byte, then the rest of the first 32 bits.
         for k in range(14):
             msg[k] = 0
-        _slice_chips(c, m, a, chip, 0, 32, msg)
+        _slice_chips(c, m, a, chip, 8, 16, msg)
+        if not top[msg[1]]:
+            p += 1
+            continue
+        _slice_chips(c, m, a, chip, 0, 8, msg)
+        _slice_chips(c, m, a, chip, 16, 32, msg)
         if (df == 18 and (msg[0] & 7) != 0  # DF18 CF != 0 carries no ICAO address
                 or not _icao_known(ic, _icao_of(msg), t0_s + p / rate_hz)):
             p += 1
