@@ -497,3 +497,22 @@ def test_feeding_after_flush_goes_on_with_the_sample_clock() -> None:
     want = s1 + [iq1.size + x for x in s2]
     for f, x in zip(got, want, strict=True):
         assert abs(f.t_s * rate - x) < 1.5
+
+
+def test_passing_phases_are_ranked_as_by_the_full_sort() -> None:
+    # _rank_passing sorts only the phases that passed the preamble test; they must come
+    # out in the order the full (stable) sort of all phases gives them, ties included.
+    from adsb.decode.demod import _rank, _rank_passing
+
+    rng = np.random.default_rng(47)
+    for n in (1, 7, 32):
+        for _ in range(200):
+            corr = rng.integers(0, 6, n).astype(np.float64)  # many ties
+            okph = rng.random(n) < rng.random()
+            full = np.empty(n, np.int64)
+            part = np.empty(n, np.int64)
+            _rank(corr, full, n)
+            _rank_passing(corr, okph, part, n)
+            k = int(okph.sum())
+            assert list(part[:k]) == [ph for ph in full if okph[ph]]
+            assert sorted(part) == list(range(n))

@@ -1054,15 +1054,37 @@ def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
 
 
 @njit(cache=True, inline="always")
+def _rank_passing(corr: np.ndarray, okph: np.ndarray, order: np.ndarray, n: int) -> None:
+    # order: the passing phases by descending corr (ties in phase order), then the others.
+    # Only passing phases are ever sliced, so only they are sorted: the same order of
+    # them as _rank over all n (a stable sort), for a fraction of the moves.
+    k = 0
+    for ph in range(n):
+        if okph[ph]:
+            v = corr[ph]
+            j = k - 1
+            while j >= 0 and corr[order[j]] < v:
+                order[j + 1] = order[j]
+                j -= 1
+            order[j + 1] = ph
+            k += 1
+    for ph in range(n):
+        if not okph[ph]:
+            order[k] = ph
+            k += 1
+
+
+@njit(cache=True, inline="always")
 def _rank_phases(pt: Phases, n_phases: int, by_data: bool) -> None:
     # order: phases by preamble correlation; with by_data (on a decoded frame's tail)
     # alternated with the best by data contrast.
     order = pt.order
     order2 = pt.order2
     merged = pt.merged
-    _rank(pt.corr, order, n_phases)
     if not by_data:
+        _rank_passing(pt.corr, pt.okph, order, n_phases)
         return
+    _rank(pt.corr, order, n_phases)
     _rank(pt.dcorr, order2, n_phases)
     k = 0
     for i in range(n_phases):
