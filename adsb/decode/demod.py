@@ -927,6 +927,24 @@ class Slicer(NamedTuple):
     fixpos: np.ndarray  # int64[2]: the bits a repair flipped
 
 
+class StartMemo(NamedTuple):
+    """The 2.0 Msps slices at whole-sample starts already judged (_try_sample_starts), by
+    start modulo MEMO_STARTS: the next stage-1 hit tries mostly the same starts.
+
+    A slice at start i0 and its judgement depend only on i0, the noise level, whether the
+    hit lies on a decoded frame's tail and the recent-ICAO table; the table changes only
+    when a frame is accepted, so an entry holds while the accepted count (epoch) is the
+    one it was made under."""
+
+    key: np.ndarray  # float64[MEMO_STARTS, 4]: start, epoch, noise level, tail flags
+    score: np.ndarray  # int64[MEMO_STARTS, 2]: per slicer (sequence fit, levels); -1 none
+    fix: np.ndarray  # int64[MEMO_STARTS, 2]: bits fixed
+    msg: np.ndarray  # uint8[MEMO_STARTS, 2, 14]: the frame as judged
+
+
+MEMO_STARTS = 8
+
+
 class Found(NamedTuple):
     """The caller's output arrays: frames, start (samples of m), level (dBFS), bits fixed."""
 
@@ -954,6 +972,13 @@ def _slicer() -> Slicer:
     return Slicer(np.zeros(14, np.uint8), np.zeros(14, np.uint8), np.zeros(112, np.float64),
                   np.zeros(112, np.float64), np.zeros(112, np.float64),
                   np.zeros(112, np.uint8), np.zeros(112, np.uint8), np.full(2, -1, np.int64))
+
+
+@njit(cache=True)
+def _start_memo() -> StartMemo:
+    return StartMemo(np.full((MEMO_STARTS, 4), -1.0), np.full((MEMO_STARTS, 2), -1, np.int64),
+                     np.zeros((MEMO_STARTS, 2), np.int64),
+                     np.zeros((MEMO_STARTS, 2, 14), np.uint8))
 
 
 @njit(cache=True, inline="always")
@@ -1281,14 +1306,16 @@ def _try_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float, on_t
 def _try_sample_starts(m: np.ndarray, s: int, nl: float, busy_end: float, on_tail: bool,
                        t0_s: float, rate_hz: float, p: KernelParams, tabs: CrcTables,
                        ic: IcaoTable, pt: Phases, w: Slicer, back: np.ndarray,
-                       seq: np.ndarray, best: np.ndarray, best_score: int, best_fix: int,
+                       seq: np.ndarray, memo: StartMemo, epoch: int, best: np.ndarray,
+                       best_score: int, best_fix: int,
                        best_t0: float) -> tuple[int, int, float]:
     """2 Msps: slice at the three sample starts around the best phase by sequence fit
     (_slice_mlse) and by levels (_slice_aligned); returns the best (score, fixed, start).
 
     A frame starting near a sample instant has two-sample half-level pulses, which tie
     every phase near it; so when the phases gave nothing or only a repaired or IID frame
-    (those may be the tie's wrong bits).
+    (those may be the tie's wrong bits). A start judged for an earlier hit under the same
+    epoch (accepted count) is taken from memo, not sliced again.
     """
     n = m.size
     tc = -1.0
@@ -1306,13 +1333,35 @@ def _try_sample_starts(m: np.ndarray, s: int, nl: float, busy_end: float, on_tai
         # is no reason to drop the test.)
         if h < p.pulse_to_noise * nl or (s >= busy_end and quiet > 0.5 * h):
             continue
+        slot = i0 % MEMO_STARTS
+        flags = (2.0 if on_tail else 0.0) + (1.0 if s >= busy_end else 0.0)
+        key = memo.key
+        if not (key[slot, 0] == i0 and key[slot, 1] == epoch and key[slot, 2] == nl
+                and key[slot, 3] == flags):
+            key[slot, 0] = i0
+            key[slot, 1] = epoch
+            key[slot, 2] = nl
+            key[slot, 3] = flags
+            memo.score[slot, 0] = -1
+            memo.score[slot, 1] = -1
         for how in range(2):
+            if memo.score[slot, how] >= 0:
+                sc = memo.score[slot, how]
+                if sc > best_score:
+                    best_score = sc
+                    best_fix = memo.fix[slot, how]
+                    best_t0 = float(i0)
+                    best[:] = memo.msg[slot, how]
+                    break
+                continue
             # The sequence fit, then the level slicer (exact for unfiltered pulses).
             if how == 0:
                 anb = _slice_mlse(m, i0, w.work, back, seq)
             else:
                 anb = _slice_aligned(m, i0, w.work, w.conf)
             if anb == 0:
+                memo.score[slot, how] = S_NONE
+                memo.fix[slot, how] = 0
                 continue
             t_s = t0_s + (i0 / rate_hz)
             sc, fix = _score(w.work, tabs, ic, t_s, w.fixpos)
@@ -1324,6 +1373,9 @@ def _try_sample_starts(m: np.ndarray, s: int, nl: float, busy_end: float, on_tai
                 fix = 0
             if on_tail and (sc == S_AP or sc == S_IID):
                 sc = S_NONE  # no preamble test here: an address alone is too weak
+            memo.score[slot, how] = sc
+            memo.fix[slot, how] = fix
+            memo.msg[slot, how, :] = w.work
             if sc > best_score:
                 best_score = sc
                 best_fix = fix
@@ -1431,6 +1483,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     best = np.zeros(14, np.uint8)
     back = np.zeros((112, 2), np.int64)  # the sequence fit's back-pointers and bits
     seq = np.zeros(112, np.int64)
+    memo = _start_memo()
     off = _stage1_offsets(sp)
     maxout = out_pos.size
     nout = 0
@@ -1466,7 +1519,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
         if best_score < S_CLEAN11 and sp == 2.0:
             best_score, best_fix, best_t0 = _try_sample_starts(
                 m, s, nl, busy_end, on_tail, t0_s, rate_hz, p, tabs, ic, pt, w, back, seq,
-                best, best_score, best_fix, best_t0)
+                memo, stats[1], best, best_score, best_fix, best_t0)
         if best_score == S_NONE:
             # (Hits inside that frame's data, where its pulses pass for a preamble, do not
             # displace it.)
