@@ -516,3 +516,25 @@ def test_passing_phases_are_ranked_as_by_the_full_sort() -> None:
             k = int(okph.sum())
             assert list(part[:k]) == [ph for ph in full if okph[ph]]
             assert sorted(part) == list(range(n))
+
+
+def test_phases_on_a_tail_alternate_by_preamble_and_by_data() -> None:
+    # On a decoded frame's tail the order alternates the best by preamble correlation and
+    # the best by data contrast, each phase once.
+    from adsb.decode.demod import _phases, _rank_phases
+
+    rng = np.random.default_rng(48)
+    pt = _phases()
+    n = pt.corr.size
+    for _ in range(200):
+        pt.corr[:] = rng.integers(0, 8, n)
+        pt.dcorr[:] = rng.integers(0, 8, n)
+        _rank_phases(pt, n, True)
+        by_corr = sorted(range(n), key=lambda ph: -pt.corr[ph])  # stable, as _rank
+        by_data = sorted(range(n), key=lambda ph: -pt.dcorr[ph])
+        want: list[int] = []
+        for pair in zip(by_corr, by_data, strict=True):
+            for ph in pair:
+                if ph not in want:
+                    want.append(ph)
+        assert list(pt.order) == want

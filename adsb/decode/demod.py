@@ -290,7 +290,7 @@ def _crc_syndrome(msg, nbytes, table):
     return int(crc ^ tail)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _score(msg: np.ndarray, tabs: CrcTables, ic: IcaoTable, t_s: float,
            fixpos: np.ndarray) -> tuple[int, int]:
     """Score msg in place (repairing it); returns (score, corrected_bits).
@@ -1112,13 +1112,12 @@ def _rank_phases(pt: Phases, n_phases: int, by_data: bool) -> None:
     _rank(pt.corr, order, n_phases)
     _rank(pt.dcorr, order2, n_phases)
     k = 0
+    seen = np.uint64(0)  # bit ph: phase ph is in merged (n_phases <= 64)
     for i in range(n_phases):
         for ph in (order[i], order2[i]):
-            dup = False
-            for j in range(k):
-                if merged[j] == ph:
-                    dup = True
-            if not dup:
+            bit = np.uint64(1) << np.uint64(ph)
+            if not seen & bit:
+                seen |= bit
                 merged[k] = ph
                 k += 1
     for i in range(n_phases):
