@@ -497,3 +497,44 @@ def test_feeding_after_flush_goes_on_with_the_sample_clock() -> None:
     want = s1 + [iq1.size + x for x in s2]
     for f, x in zip(got, want, strict=True):
         assert abs(f.t_s * rate - x) < 1.5
+
+
+def test_passing_phases_are_ranked_as_by_the_full_sort() -> None:
+    # _rank_passing sorts only the phases that passed the preamble test; they must come
+    # out in the order the full (stable) sort of all phases gives them, ties included.
+    from adsb.decode.demod import _rank, _rank_passing
+
+    rng = np.random.default_rng(47)
+    for n in (1, 7, 32):
+        for _ in range(200):
+            corr = rng.integers(0, 6, n).astype(np.float64)  # many ties
+            okph = rng.random(n) < rng.random()
+            full = np.empty(n, np.int64)
+            part = np.empty(n, np.int64)
+            _rank(corr, full, n)
+            _rank_passing(corr, okph, part, n)
+            k = int(okph.sum())
+            assert list(part[:k]) == [ph for ph in full if okph[ph]]
+            assert sorted(part) == list(range(n))
+
+
+def test_phases_on_a_tail_alternate_by_preamble_and_by_data() -> None:
+    # On a decoded frame's tail the order alternates the best by preamble correlation and
+    # the best by data contrast, each phase once.
+    from adsb.decode.demod import _phases, _rank_phases
+
+    rng = np.random.default_rng(48)
+    pt = _phases()
+    n = pt.corr.size
+    for _ in range(200):
+        pt.corr[:] = rng.integers(0, 8, n)
+        pt.dcorr[:] = rng.integers(0, 8, n)
+        _rank_phases(pt, n, True)
+        by_corr = sorted(range(n), key=lambda ph: -pt.corr[ph])  # stable, as _rank
+        by_data = sorted(range(n), key=lambda ph: -pt.dcorr[ph])
+        want: list[int] = []
+        for pair in zip(by_corr, by_data, strict=True):
+            for ph in pair:
+                if ph not in want:
+                    want.append(ph)
+        assert list(pt.order) == want
