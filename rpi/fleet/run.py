@@ -102,6 +102,7 @@ class RunStats:
     # The vehicles' own sim time over the fleet's, summed over the UAVs: 1.0 when every
     # vehicle kept the sim clock (the machine kept up), less when vehicles were starved.
     vehicle_time_kept: float = 0.0
+    samples_skipped: int = 0  # record samples missed while the loop was stalled
     passes: int = 0  # passes of the loop
     pass_p95_s: float = 0.0  # wall time of one pass, 95th percentile
     behind_s: float = 0.0  # longest a pass ran over its LOOP_S
@@ -280,6 +281,11 @@ class FleetRun:
         self.record.check_separation(now, flying)
         self._land(now, airborne)
         if horizon >= self._next_sample:
+            # After a stalled pass, the samples missed are skipped (counted), not taken late:
+            # the true positions are kept only a few seconds back.
+            while horizon >= self._next_sample + self.opts.sample_s:
+                self._next_sample += self.opts.sample_s
+                self.stats.samples_skipped += 1
             self._sample(self._next_sample)
             self._next_sample += self.opts.sample_s
 
