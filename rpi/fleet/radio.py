@@ -10,6 +10,9 @@ each UAV that moves with it and is blanked while its own transmitter sends
 
 from __future__ import annotations
 
+import bisect
+import math
+import random
 import socket
 from collections import deque
 from dataclasses import dataclass, field
@@ -28,31 +31,42 @@ from rpi.view import aircraft_enu, uav_counts
 
 
 class Tracks:
-    """The recent true positions of every UAV, sampled by the fleet loop."""
+    """The recent true positions of every UAV, sampled by the fleet loop.
+
+    Plain Python (bisect, floats), not numpy: the loop runs among some 250 threads, and each
+    numpy call releases the GIL and waits to get it back (with 250 bursts a second, the
+    per-burst lookups stalled the loop for tens of seconds at 40 UAVs)."""
 
     def __init__(self, n: int, history_s: float = 5.0) -> None:
         self.history_s = history_s  # true positions kept per UAV, to place its bursts
         self._t: list[deque[float]] = [deque() for _ in range(n)]
-        self._p: list[deque[np.ndarray]] = [deque() for _ in range(n)]
+        self._p: list[deque[tuple[float, float, float]]] = [deque() for _ in range(n)]
 
     def add(self, t_s: float, pos_m: np.ndarray) -> None:
-        for i, p in enumerate(pos_m):
-            if np.isnan(p).any():
+        for i, row in enumerate(pos_m.tolist()):
+            if row[0] != row[0]:  # NaN: not sampled
                 continue
             self._t[i].append(t_s)
-            self._p[i].append(p.copy())
+            self._p[i].append((row[0], row[1], row[2]))
             while self._t[i] and self._t[i][0] < t_s - self.history_s:
                 self._t[i].popleft()
                 self._p[i].popleft()
 
-    def at(self, i: int, t_s: float) -> np.ndarray | None:
+    def at(self, i: int, t_s: float) -> tuple[float, float, float] | None:
         """UAV i's position at t_s (interpolated; held at the ends), None before any sample."""
-        ts = self._t[i]
+        ts, ps = self._t[i], self._p[i]
         if not ts:
             return None
-        t = np.fromiter(ts, float, len(ts))
-        p = np.array(self._p[i])
-        return np.array([np.interp(t_s, t, p[:, a]) for a in range(3)])
+        if t_s <= ts[0]:
+            return ps[0]
+        if t_s >= ts[-1]:
+            return ps[-1]
+        k = bisect.bisect_right(ts, t_s)  # ts[k - 1] <= t_s < ts[k]
+        t0, t1 = ts[k - 1], ts[k]
+        a = (t_s - t0) / (t1 - t0) if t1 > t0 else 0.0
+        p0, p1 = ps[k - 1], ps[k]
+        return (p0[0] + a * (p1[0] - p0[0]), p0[1] + a * (p1[1] - p0[1]),
+                p0[2] + a * (p1[2] - p0[2]))
 
 
 @dataclass
@@ -64,6 +78,10 @@ class Transmitters:
     inbox: deque[tuple[int, ScheduledFrame]] = field(default_factory=deque)
     sent: int = 0
     late: int = 0  # frames that came after the channel had already been decoded past them
+
+    def __post_init__(self) -> None:
+        self._offsets = [float(v) for v in self.scn.offsets_hz]
+        self._phase = random.Random(int(self.rng.integers(2**63)))  # per-burst carrier phase
 
     def put(self, k: int, f: ScheduledFrame) -> None:
         """From any thread (deque.append is atomic)."""
@@ -80,9 +98,8 @@ class Transmitters:
             if f.t_s < horizon_s:
                 self.late += 1
             self.sent += 1
-            out.append(Burst(f.t_s, f.data, f.icao, (float(p[0]), float(p[1]), float(p[2])),
-                             float(self.scn.offsets_hz[k]),
-                             float(self.rng.uniform(0.0, 2.0 * np.pi))))
+            out.append(Burst(f.t_s, f.data, f.icao, p, self._offsets[k],
+                             2.0 * math.pi * self._phase.random()))
         out.sort(key=lambda b: b.t_s)
         return out
 
