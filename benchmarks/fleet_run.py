@@ -68,7 +68,8 @@ def main(argv: list[str] | None = None) -> int:
         print("report ->", write_outputs(args.out, [rec], {**asdict(opts), "stats": [st],
                                                             "plan_counts_max":
                                                                 [run.plan_counts_max],
-                                                            "events": [run.events]}))
+                                                            "events": [run.events]},
+                                                   run.scn.airspace))
     landed = sum(1 for u in rec.uavs if u.landed_s is not None)
     print(f"landed {landed}/{args.uavs}, failed {st.failed}")
     return 0

@@ -54,7 +54,10 @@ def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path
     # The UAVs planned with the ground station's decoded counts: while they flew, each one's
     # service held a count >= 1 (itself, at least, as the ground station heard it).
     assert max(run["plan_counts_max"]) >= 1
-    assert max(run["decoded_max"]["ground"]) >= 1
+    assert run["occupancy"]["decoded"]["ground"]["peak"] >= 1
+    assert run["cost"]["bursts"] == stats[0].bursts
+    assert all(u["events"] for u in run["uavs"])  # each service's own log of its flight
+    assert (path.parent / "fleet_occupancy.png").stat().st_size > 10_000
 
 
 def test_counts_come_from_what_was_decoded_not_the_truth(tmp_path: Path) -> None:

@@ -47,8 +47,9 @@ def build_report(records: Sequence[FleetRecord], config: dict[str, Any]) -> dict
     if len(set(names)) != len(names):
         raise ValueError(f"records: two runs share a set-up ({', '.join(names)})")
     runs = [run_report(r) for r in records]
-    return {"schema": SCHEMA, "config": _clean(dict(config), "config"), "runs": _clean(runs),
-            "figures_to_reach": _clean(figures_to_reach(records, runs))}
+    return {"schema": SCHEMA, "config": json_ready(dict(config), "config"),
+            "runs": json_ready(runs),
+            "figures_to_reach": json_ready(figures_to_reach(records, runs))}
 
 
 def run_report(record: FleetRecord) -> dict[str, Any]:
@@ -306,7 +307,12 @@ def _target(key: str, text: str, threshold: float, op: str,
 def write_report(out_dir: str | Path, records: Sequence[FleetRecord],
                  config: dict[str, Any]) -> Path:
     """Write report.json into out_dir, atomically (a temporary file renamed over it)."""
-    report = build_report(records, config)
+    return save_report(out_dir, build_report(records, config))
+
+
+def save_report(out_dir: str | Path, report: dict[str, Any]) -> Path:
+    """A built report (perhaps with the runner's extras added) as out_dir/report.json,
+    atomically: a temporary file renamed over it."""
     text = json.dumps(report, indent=1, allow_nan=False)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -370,17 +376,17 @@ def _hex(icao: int) -> str:
     return f"{icao:06X}"
 
 
-def _clean(x: Any, where: str = "report") -> Any:
+def json_ready(x: Any, where: str = "report") -> Any:
     """JSON-ready: floats that are NaN or infinite become None; numpy scalars, arrays, tuples,
     paths and dataclasses become plain values; anything else is an error naming its key."""
     if isinstance(x, dict):
-        return {str(k): _clean(v, f"{where}.{k}") for k, v in x.items()}
+        return {str(k): json_ready(v, f"{where}.{k}") for k, v in x.items()}
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
-        return _clean(dataclasses.asdict(x), where)
+        return json_ready(dataclasses.asdict(x), where)
     if isinstance(x, (list, tuple)):
-        return [_clean(v, where) for v in x]
+        return [json_ready(v, where) for v in x]
     if isinstance(x, np.ndarray):
-        return _clean(x.tolist(), where)
+        return json_ready(x.tolist(), where)
     if isinstance(x, (bool, np.bool_)):
         return bool(x)
     if isinstance(x, (int, np.integer)):

@@ -15,7 +15,6 @@ actually kept is measured and reported.
 
 from __future__ import annotations
 
-import json
 import os
 import resource
 import sys
@@ -29,11 +28,14 @@ from typing import Any, TextIO
 import numpy as np
 
 from adsb.channel import Burst, LinkBudget
+from planner.airspace import Airspace
 from rpi.fleet.channel_worker import GROUND, ChannelProcess, Reply, Request
 from rpi.fleet.node import UavNode, stop_nodes, vehicle_positions_m
 from rpi.fleet.radio import Antenna, GroundStation, Tracks, Transmitters, picture_errors_m
 from rpi.fleet.record import FleetRecord, Squitters
+from rpi.fleet.report import build_report, json_ready, save_report
 from rpi.fleet.scenario import FleetScenario, build_scenario
+from rpi.plots import plot_fleet
 from rpi.service import Service
 from rpi.view import uav_counts
 
@@ -428,73 +430,27 @@ class FleetRun:
                 f"{self.record.min_separation_m:5.1f} m")
 
 
-def _track_json(u: Any) -> dict[str, Any]:
-    def pts(a: np.ndarray | None) -> list[list[float]] | None:
-        return None if a is None else np.round(np.asarray(a), 2).tolist()
-
-    return {"icao": f"{u.icao:06X}", "start_m": pts(u.start_m), "goal_m": pts(u.goal_m),
-            "takeoff_s": u.takeoff_s, "landed_s": u.landed_s, "planned_m": pts(u.planned_m),
-            "replans": [{"t_s": round(t, 2), "waypoints_m": pts(w)} for t, w in u.replans],
-            "flown_t_s": [round(t, 2) for t in u.flown_t_s],
-            "flown_m": pts(np.array(u.flown_m)) if u.flown_m else []}
-
-
-def record_json(rec: FleetRecord, stats: RunStats | None = None,
-                plan_counts_max: list[int] | None = None) -> dict[str, Any]:
-    """One run's record as JSON (the minimal report; rpi.fleet.report builds the full one)."""
-    out: dict[str, Any] = {
-        "window": rec.window, "modes": list(rec.modes), "sim_s": round(rec.sim_s, 2),
-        "wall_s": round(rec.wall_s, 2),
-        "sim_per_wall": round(rec.sim_s / rec.wall_s, 3) if rec.wall_s else None,
-        "squitters": {m: {"heard": q.heard, "decoded": q.decoded,
-                          "decoded_share": q.decoded_share} for m, q in rec.squitters.items()},
-        "min_separation_m": rec.min_separation_m if np.isfinite(rec.min_separation_m) else None,
-        "min_separation_at": rec.min_separation_at, "margin_m": rec.margin_m,
-        "conflicts": [asdict(c) for c in rec.conflicts[:1000]],
-        "n_conflicts": len(rec.conflicts),
-        "landed": sum(1 for u in rec.uavs if u.landed_s is not None),
-        "t_s": rec.t_s, "true_max": rec.true_max, "decoded_max": rec.decoded_max,
-        "picture_error_m": {m: [None if np.isnan(v) else round(v, 2) for v in vals]
-                            for m, vals in rec.picture_error_m.items()},
-        "uavs": [_track_json(u) for u in rec.uavs],
-    }
-    if stats is not None:
-        out["cost"] = asdict(stats)
-    if plan_counts_max is not None:
-        out["plan_counts_max"] = plan_counts_max
-    return out
-
-
-def write_outputs(out_dir: Path, records: list[FleetRecord], config: dict[str, Any]) -> Path:
-    """report.json in out_dir (the report module and the plots take this over at merge)."""
-    out_dir.mkdir(parents=True, exist_ok=True)
-    stats = config.get("stats", [None] * len(records))
-    held = config.get("plan_counts_max", [None] * len(records))
-    events = config.get("events", [None] * len(records))
+def write_outputs(out_dir: Path, records: list[FleetRecord], config: dict[str, Any],
+                  airspace: Airspace | None = None) -> Path:
+    """report.json (rpi.fleet.report, with what only the runner knows: each run's costs, the
+    largest count each UAV's service planned with, each UAV's service events) and the
+    figures (rpi.plots.plot_fleet) in out_dir."""
     extra = ("stats", "plan_counts_max", "events")
-    runs = [record_json(r, s, h) for r, s, h in zip(records, stats, held, strict=True)]
-    doc = {"config": {k: v for k, v in config.items() if k not in extra}, "runs": runs}
-    for run, ev in zip(runs, events, strict=True):
+    report = build_report(records, {k: v for k, v in config.items() if k not in extra})
+    none = [None] * len(records)
+    for run, st, held, ev in zip(report["runs"], config.get("stats", none),
+                                 config.get("plan_counts_max", none),
+                                 config.get("events", none), strict=True):
+        if st is not None:
+            run["cost"] = json_ready(asdict(st), "stats")
+        if held is not None:
+            run["plan_counts_max"] = [int(c) for c in held]
         if ev is not None:  # each UAV's service events (plans, uploads, re-plans, failures)
             for u, e in zip(run["uavs"], ev, strict=True):
-                u["events"] = e
-    path = out_dir / "report.json"
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(doc, indent=1, default=_json_default) + "\n", encoding="utf-8")
-    tmp.replace(path)
+                u["events"] = list(e)
+    path = save_report(out_dir, report)
+    plot_fleet(out_dir, records, airspace=airspace)
     return path
-
-
-def _json_default(o: object) -> object:
-    if isinstance(o, np.integer | np.floating):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, Path):
-        return str(o)
-    if isinstance(o, RunStats):
-        return asdict(o)
-    raise TypeError(f"not JSON: {type(o).__name__}")
 
 
 class Progress:
@@ -560,6 +516,6 @@ def run_fleet(opts: FleetOptions, stream: TextIO | None = None
             break
     config = {**asdict(opts), "pairs": [[p.start_m, p.goal_m] for p in scn.pairs],
               "stats": stats, "plan_counts_max": held, "events": events}
-    path = write_outputs(opts.out_dir, records, config)
+    path = write_outputs(opts.out_dir, records, config, scn.airspace)
     progress(f"report -> {path}")
     return records, stats, path
