@@ -15,10 +15,10 @@ from rpi.cli import main
 from rpi.fleet.run import FleetOptions, FleetRun, run_fleet
 from rpi.fleet.scenario import build_scenario, pads
 
-# 4 UAVs launched within 5 sim s, flown 10x real time for 75 sim s: every vehicle boots
+# 4 UAVs launched within 5 sim s, flown 10x real time for 120 sim s: every vehicle boots
 # (ArduPilot-like: ~25 sim s before it can arm), takes off and flies part of its route.
 # Both receiver modes: the ground station's broadcast and an antenna on every UAV.
-SMALL = dict(uavs=4, seed=3, launch_window_s=5.0, speedup=10.0, duration_s=75.0, window="on",
+SMALL = dict(uavs=4, seed=3, launch_window_s=5.0, speedup=10.0, duration_s=120.0, window="on",
              receivers="both")
 
 
