@@ -225,9 +225,11 @@ def test_per_uav_lengths_replans_and_times() -> None:
 
 def test_start_goal_sets_group_uavs_that_share_them() -> None:
     paths = [_line((0, 0, 50), (5, 0, 0), t0, t0 + 10) for t0 in (0, 2)]
-    paths.append(_line((0, 10, 60), (5, 0, 0), 0, 10))
+    paths.append(_line((300, 10, 60), (5, 0, 0), 0, 10))  # another set's start
+    paths.append(_line((10, 0, 50), (5, 0, 0), 4, 14))  # the first set's next pad, 10 m off
+    paths.append(_line((0, 0, 50), (0, 30, 0), 0, 10))  # the first set's start, another goal
     uavs = build_report([_record(paths)], {})["runs"][0]["uavs"]
-    assert [u["set"] for u in uavs] == [0, 0, 1]
+    assert [u["set"] for u in uavs] == [0, 0, 1, 0, 2]
 
 
 def test_report_json_round_trips(tmp_path) -> None:

@@ -237,14 +237,24 @@ def uav_report(u: UavTrack, index: int, record: FleetRecord) -> dict[str, Any]:
     }
 
 
+SET_RADIUS_M = 50.0  # the pads of one set lie within a few 10 m rings of its start and goal
+
+
 def start_goal_sets(record: FleetRecord) -> list[int]:
-    """Each UAV's start/goal set, numbered from 0 in order of first use (UAVs of one set
-    share their start and goal points)."""
-    seen: dict[tuple, int] = {}
+    """Each UAV's start/goal set, numbered from 0 in order of first use. UAVs of one set take
+    off from pads around one start point and land on pads around one goal point, so a UAV
+    joins the first set whose first UAV starts and ends within SET_RADIUS_M of its own."""
+    firsts: list[tuple[np.ndarray, np.ndarray]] = []
     out = []
     for u in record.uavs:
-        key = tuple(np.round(np.concatenate([u.start_m, u.goal_m]), 3).tolist())
-        out.append(seen.setdefault(key, len(seen)))
+        for k, (s0, g0) in enumerate(firsts):
+            if (np.linalg.norm(u.start_m - s0) <= SET_RADIUS_M
+                    and np.linalg.norm(u.goal_m - g0) <= SET_RADIUS_M):
+                out.append(k)
+                break
+        else:
+            out.append(len(firsts))
+            firsts.append((u.start_m, u.goal_m))
     return out
 
 
