@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib
+
 import numpy as np
 import pytest
 
@@ -111,8 +113,10 @@ def test_the_aot_build_is_used_only_while_the_sources_match(tmp_path, monkeypatc
 def test_aot_and_jit_kernels_give_the_same_answers() -> None:
     from planner.kernels import api
 
-    if api.BUILD != "aot":
-        pytest.skip("no ahead-of-time build here (planner.kernels.warm() makes one)")
+    if api.BUILD != "aot":  # `make test` builds it first; a test run alone builds it here
+        warm()
+        api = importlib.reload(api)
+        assert api.BUILD == "aot", "adsb-bridge warm made no ahead-of-time build"
     jit = api._jit()
     problem, params = load_cell(FIXTURES / "paper_table1_cell.json")
     rng = np.random.default_rng(3)

@@ -8,8 +8,6 @@ import subprocess
 from collections import defaultdict
 from pathlib import Path
 
-import pytest
-
 RPI = Path(__file__).resolve().parents[1] / "rpi"
 UNIT = RPI / "adsb-bridge.service"
 INSTALL = RPI / "install.sh"
@@ -69,9 +67,8 @@ def test_unit_gives_up_after_repeated_failures():
     assert "StartLimitBurst" not in unit["Service"]
 
 
-@pytest.mark.skipif(shutil.which("systemd-analyze") is None,
-                    reason="systemd-analyze is missing (make apt-test installs systemd)")
 def test_systemd_analyze_scores_the_unit_at_4_or_below():
+    assert shutil.which("systemd-analyze"), "systemd-analyze missing: make apt-test installs it"
     r = subprocess.run(["systemd-analyze", "security", "--offline=true", "--threshold=40",
                         str(UNIT)], capture_output=True, text=True)
     m = re.search(r"Overall exposure level for adsb-bridge.service: (\d+\.\d)", r.stdout)

@@ -7,8 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 from rpi import jit_cache, warmup
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -131,7 +129,6 @@ def test_a_read_only_install_caches_in_cache_directory_only(tmp_path):
     assert not (tmp_path / "home").exists()
 
 
-@pytest.mark.skipif(not os.environ.get("NUMBA_CACHE_DIR"), reason="no numba cache folder")
 def test_warm_command_loads_the_product_kernels_from_the_cache():
     """`make test` warms the cache first, so here each kernel is loaded, not compiled."""
     env = dict(os.environ)
