@@ -17,8 +17,9 @@ from __future__ import annotations
 import enum
 from dataclasses import dataclass, field
 
+from mavlink_bridge.readiness import Backoff
 from planner.geometry import Box
-from rpi.flight import MissionLayout, Route
+from rpi.flight import MissionLayout, ReplanInfo, Route
 
 
 class Phase(enum.Enum):
@@ -111,3 +112,17 @@ class ReplanMemory:
     count: int = 0  # re-plans tried; seeds each one's generator
     avoided: dict[str, Box] = field(default_factory=dict)  # id -> the box the route bends round
     failed: dict[str, Box] = field(default_factory=dict)  # id -> a box no detour could clear
+    pending: PendingUpdate | None = None  # an in-flight update the vehicle has not taken yet
+
+
+@dataclass
+class PendingUpdate:
+    """A re-planned route whose in-flight update failed: it is sent again, spaced by the
+    backoff, until the vehicle takes it. Until then the vehicle holds where the failed update
+    left it (in LOITER when its hold was set), so nothing may drop the update: a vehicle
+    left holding with nobody resuming it hovers on its route until its battery runs out."""
+
+    route: Route
+    infos: list[ReplanInfo]
+    backoff: Backoff = field(default_factory=lambda: Backoff.within(float("inf")))
+    tries: int = 1

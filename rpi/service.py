@@ -58,7 +58,7 @@ from rpi.flight import (
 from rpi.ownship import OwnshipOut, ownstate_from_global_position
 from rpi.ports import busy_ports, check_ports
 from rpi.preflight import path_problems, planner_problem
-from rpi.progress import FlightProgress, ReplanMemory
+from rpi.progress import FlightProgress, PendingUpdate, ReplanMemory
 from rpi.status import Health, StatusLine
 from rpi.view import traffic_obstacles, uav_counts
 from rpi.web.layers import airspace_layer
@@ -533,6 +533,12 @@ class Service:
             self._start_mission()
             return
         if self.started and alive:
+            pending = self.replan_memory.pending
+            if pending is not None:
+                if pending.backoff.due():
+                    pending.tries += 1
+                    self._update_in_flight(pending.route, pending.infos)
+                return
             self._watch_route()
             total = len(route.waypoints()) - 1
             self.health.plan = f"flying wp {self.next_index}/{total}"
@@ -721,8 +727,15 @@ class Service:
         try:
             replan_in_flight(self.link, items, resume_seq, client=self.missions)
         except (LinkError, CommandTimeout, RuntimeError) as e:
-            self.event(f"in-flight update failed, will retry: {e}")
+            mem = self.replan_memory
+            if mem.pending is None or mem.pending.route is not route:
+                mem.pending = PendingUpdate(route, infos)
+            mem.pending.backoff.failed()
+            self.event(f"in-flight update failed (try {mem.pending.tries}), will retry: {e}")
             return
+        if self.replan_memory.pending is not None:
+            self.event(f"in-flight update taken on try {self.replan_memory.pending.tries}")
+            self.replan_memory.pending = None
         self.flight.route_updated(route, layout)
         self.record.missions_uploaded += 1
         self.record.route = route

@@ -12,18 +12,30 @@ import time
 import numpy as np
 
 
+def msgid(data: bytes) -> int | None:
+    """The message id of the MAVLink packet a datagram starts with (v2 or v1), else None."""
+    if len(data) >= 10 and data[0] == 0xFD:
+        return data[7] | data[8] << 8 | data[9] << 16
+    if len(data) >= 6 and data[0] == 0xFE:
+        return data[5]
+    return None
+
+
 class LossyRelay:
     """Client side sends to `port`; the relay forwards to 127.0.0.1:`upstream_port` and back.
 
     Each datagram is dropped with `drop` probability and, if kept, sent twice with `dup`
     probability, independently in each direction (seeded, so a run is reproducible); kept ones
-    arrive `delay_s` later (a telemetry radio's latency).
+    arrive `delay_s` later (a telemetry radio's latency). A datagram whose MAVLink message id
+    from the vehicle (downstream) is in `block_down` is dropped while the set holds it (a link
+that loses one exchange).
     """
 
     def __init__(self, upstream_port: int, *, drop: float = 0.2, dup: float = 0.05,
                  seed: int = 1, delay_s: float = 0.0):
         self.upstream = ("127.0.0.1", upstream_port)
         self.drop, self.dup, self.delay_s = drop, dup, delay_s
+        self.block_down: set[int] = set()
         self._queue: list = []  # (due_s, n, sock, data, addr)
         self._n = itertools.count()
         self.rng = np.random.default_rng(seed)
@@ -51,6 +63,9 @@ class LossyRelay:
 
     def _forward(self, sock, data, addr, direction) -> None:
         self.counts[direction] += 1
+        if direction == "down" and self.block_down and msgid(data) in self.block_down:
+            self.counts["dropped"] += 1
+            return
         if self.rng.random() < self.drop:
             self.counts["dropped"] += 1
             return

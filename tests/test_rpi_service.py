@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -236,7 +237,8 @@ def test_ssp_window_reroutes_the_tail_when_a_cell_fills_up(three_by_two):
 
 
 @contextmanager
-def _service_behind_relay(capture, tmp_path, speedup: float):
+def _service_behind_relay(capture, tmp_path, speedup: float, broadcast_port: int | None = None,
+                          timeout_s: float = 0.8):
     """A vehicle on UDP, a relay that can cut the radio link, and the service flying through it."""
     from lossy_relay import LossyRelay
 
@@ -245,7 +247,9 @@ def _service_behind_relay(capture, tmp_path, speedup: float):
     v.start()
     relay = LossyRelay(v.address[1], drop=0.0, dup=0.0).start()
     doc = _cfg(capture, 0, tmp_path, autostart=True)
-    doc["mavlink"] = {"connection": f"udpout:127.0.0.1:{relay.port}", "timeout_s": 0.8}
+    doc["mavlink"] = {"connection": f"udpout:127.0.0.1:{relay.port}", "timeout_s": timeout_s}
+    if broadcast_port is not None:
+        doc["broadcast"] = {"listen": f"udp:127.0.0.1:{broadcast_port}"}
     svc = Service(parse_config(doc), tty=False, exit_when_done=True)
     svc.start()
     t = threading.Thread(target=svc.run, daemon=True)
@@ -285,6 +289,39 @@ def test_goal_reached_while_the_link_was_down_is_seen_when_it_comes_back(capture
         relay.drop = 0.0
         wait_until(lambda: svc.done, 60, "the service to see the mission complete")
     assert svc.record.goal_reached and svc.health.plan == "mission complete"
+
+
+def test_a_failed_in_flight_update_is_sent_again_and_the_vehicle_resumes(capture, tmp_path):
+    """The mission exchange of an in-flight update is lost after the vehicle was put on hold
+    (LOITER): the service must send the update again until it is taken, not leave the
+    vehicle hovering on its route with nobody resuming it (a fleet run found one that did)."""
+    from rpi.broadcast import encode_broadcast, send_broadcast
+    from rpi.scenario import broadcast_obstacle
+
+    bport = free_port(socket.SOCK_DGRAM)
+    requests = {mav2.MAVLINK_MSG_ID_MISSION_REQUEST, mav2.MAVLINK_MSG_ID_MISSION_REQUEST_INT}
+    with _service_behind_relay(capture, tmp_path, speedup=3.0, broadcast_port=bport,
+                               timeout_s=2.5) as (v, relay, svc):
+        wait_until(lambda: svc.started and svc.next_index >= 1, 60, "the flight to begin")
+        route = svc.route
+        assert route is not None
+        box = broadcast_obstacle(route.waypoints(), route.offsets()[1:], svc.next_index + 3,
+                                 size_m=4.0, margin_m=svc.params.margin_m)
+        assert box is not None
+        relay.block_down = requests  # the vehicle's item requests never reach the service
+        send_broadcast("127.0.0.1", bport, encode_broadcast({"gs-bird-1": box}))
+        wait_until(lambda: any("in-flight update failed" in e for e in svc.record.events), 60,
+                   "the in-flight update to fail")
+        assert v.autopilot.mode == "LOITER"  # the update's hold, and nothing resumed it yet
+        relay.block_down = set()
+        wait_until(lambda: any("in-flight update taken on try" in e for e in svc.record.events),
+                   60, "the update to be sent again and taken")
+        assert v.autopilot.mode == "AUTO"
+        wait_until(lambda: svc.record.goal_reached, 120, "the goal")
+    final = svc.record.route
+    assert final is not None and final is not route
+    assert path_is_clear(final.waypoints()[svc.record.replans[-1].changed_waypoints[0]:],
+                         [box], svc.params.margin_m)
 
 
 def test_file_replay_can_be_paced_like_a_live_dongle(capture):
