@@ -102,8 +102,12 @@ def exit_point(
     samples: int = 21,
     roomy_m: float = 10.0,
     rng: np.random.Generator | None = None,
+    lane_right_m: float = 0.0,
+    lane_up_m: float = 0.0,
 ) -> np.ndarray:
-    """The exit point: the free point of the allowed region nearest its centre.
+    """The exit point: the free point of the allowed region nearest its centre, or with a
+    lane, nearest the point lane_right_m to the right of the direction of travel and
+    lane_up_m above the centre (`lane_target`).
 
     With `rng`, a random free point instead (the paper's no-attraction baseline, with
     `attraction=False`: a random exit on the face); the other rules below still apply.
@@ -126,7 +130,10 @@ def exit_point(
     for reg, use_pitch, use_turn in tries:
         if (use_pitch and not pitched) or (use_turn and not turned):
             continue
-        pts = _free_points_by_centre(airspace, reg, margin_m, inset_m, samples, roomy_m, rng)
+        target = lane_target(reg, _travel_sign(airspace, window), lane_right_m, lane_up_m,
+                             inset_m)
+        pts = _free_points_by_centre(airspace, reg, margin_m, inset_m, samples, roomy_m, rng,
+                                     target)
         if use_pitch and entry is not None and max_pitch_deg is not None:
             e = np.asarray(entry, dtype=float)
             ok = _pitch_ok(e[None], pts, max_pitch_deg)
@@ -140,6 +147,38 @@ def exit_point(
     raise NoExitError(
         f"no point on the face from cell {window[0]} into cell {window[1]} is clear of buildings"
     )
+
+
+def _travel_sign(airspace: Airspace, window: list[int]) -> int:
+    return moves(airspace, window[:2])[0][1]
+
+
+def lane_target(region: FaceRegion, sign: int, right_m: float, up_m: float,
+                inset_m: float = 5.0) -> np.ndarray | None:
+    """The point a lane's exit is drawn to: the region's centre moved right_m to the right of
+    the direction of travel (the face normal, `sign` along `region.axis`) and up_m up, kept
+    within the region's inset; None for the centre lane (0, 0).
+
+    Right of travel is travel x up: flying east, south. Flows through one face in opposite
+    directions keep to opposite sides, as traffic keeping right does. Through a floor or a
+    ceiling (travel up or down) "right" is east when climbing and west when descending, and
+    "up" is north.
+    """
+    if right_m == 0.0 and up_m == 0.0:
+        return None
+    axis = region.axis
+    travel = np.zeros(3)
+    travel[axis] = sign
+    if axis == 2:
+        right, up = np.array([float(sign), 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+    else:
+        right, up = np.cross(travel, [0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0])
+    lo, hi = region.lo.copy(), region.hi.copy()
+    for a in range(3):
+        if a != axis:
+            pad = min(inset_m, 0.25 * (hi[a] - lo[a]))
+            lo[a], hi[a] = lo[a] + pad, hi[a] - pad
+    return np.clip(region.centre + right_m * right + up_m * up, lo, hi)
 
 
 def horizontal_turns_deg(points: np.ndarray) -> np.ndarray:
@@ -163,9 +202,11 @@ def _free_points_by_centre(
     airspace: Airspace, region: FaceRegion, margin_m: float, inset_m: float, samples: int,
     roomy_m: float = 0.0,
     rng: np.random.Generator | None = None,
+    target: np.ndarray | None = None,
 ) -> np.ndarray:
     """Grid points of the region clear of buildings, roomy ones first, then nearest the centre
-    (with `rng`: in random order)."""
+    (with `target`: the target itself first, then the grid nearest it; with `rng`: in random
+    order)."""
     lo, hi = region.lo.copy(), region.hi.copy()
     # Keep away from the face's edges so the point lies inside both neighbouring cells only.
     for a in range(3):
@@ -183,6 +224,9 @@ def _free_points_by_centre(
     pts[:, axes[0]] = uu.ravel()
     pts[:, axes[1]] = vv.ravel()
     centre = (lo + hi) / 2.0
+    if target is not None:  # off the grid: lanes closer than its spacing stay apart
+        pts = np.concatenate([np.asarray(target, dtype=float)[None], pts])
+        centre = pts[0]
     order = (np.argsort(np.linalg.norm(pts - centre, axis=1), kind="stable") if rng is None
              else rng.permutation(len(pts)))
     pts = pts[order]

@@ -43,6 +43,12 @@ class PlannerParams:
     max_turn_deg: float = 60.0
     max_pitch_deg: float = 45.0
     margin_m: float = 2.0
+    # This UAV's lane (planner.attraction.exit_point): its exit points lie this far from the
+    # centre of the face region the attraction mechanism allows, to the right of its
+    # direction of travel and above. UAVs sharing a route then pass each face at their own
+    # points, not all at one (0, 0: the paper's single-UAV choice, the region's centre).
+    lane_right_m: float = 0.0
+    lane_up_m: float = 0.0
 
     def __post_init__(self) -> None:
         for f in fields(self):

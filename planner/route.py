@@ -192,7 +192,8 @@ def cell_exit(
     return exit_point(
         airspace, window, attraction=attraction, margin_m=params.margin_m, entry=e,
         after=after, max_pitch_deg=params.max_pitch_deg, heading_from=before,
-        max_turn_deg=params.max_turn_deg, rng=rng,
+        max_turn_deg=params.max_turn_deg, rng=rng, lane_right_m=params.lane_right_m,
+        lane_up_m=params.lane_up_m,
     )
 
 

@@ -87,6 +87,24 @@ def test_pads_are_apart_and_clear() -> None:
     assert len({scn.airspace.cell_of(q) for q in p}) == 1
 
 
+def test_the_uavs_of_a_set_fly_their_own_lanes() -> None:
+    """Members of one start/goal set share its route's faces: each gets its own lane, and its
+    service plans with it (nine lanes; members nine apart, ~180 s apart, share one)."""
+    from rpi.fleet.node import node_config
+    from rpi.service import Service
+
+    scn = build_scenario(50, 1)
+    n_sets = len(scn.pairs)
+    for s in range(n_sets):
+        members = list(range(s, 50, n_sets))
+        lanes = [scn.lanes_m[k] for k in members]
+        assert len(set(lanes[:9])) == 9 and lanes[9] == lanes[0]
+    cfg = node_config(scn, 7, seed=1, vehicle_port=1, broadcast_port=None, window=True,
+                      plan_after_s=2.0)
+    svc = Service(cfg, static=list(scn.airspace.static))
+    assert (svc.params.lane_right_m, svc.params.lane_up_m) == scn.lanes_m[7] != (0.0, 0.0)
+
+
 @pytest.mark.parametrize("args, names", [
     (["--uavs", "0"], "--uavs"),
     (["--duration-s", "-1"], "--duration-s"),

@@ -122,6 +122,24 @@ def test_exit_point_lies_in_the_region_and_is_the_next_entry():
     assert exit_point(a, [1, 2, 7, 32]).tolist() == [200, 150, 37.5]  # the quadrant centre
 
 
+def test_a_lane_moves_the_exit_right_of_travel_and_up_within_the_region():
+    a = grid()
+    window = [1, 2, 7, 32]  # +x (east) into cell 2: right of travel is south
+    centre = exit_point(a, window)
+    lane = exit_point(a, window, lane_right_m=12.0, lane_up_m=-6.0)
+    assert lane.tolist() == [200, centre[1] - 12.0, centre[2] - 6.0]  # off the 21-point grid
+    back = exit_point(a, [2, 1, 6], lane_right_m=12.0)  # west: right of travel is north
+    assert back[1] == pytest.approx(exit_point(a, [2, 1, 6])[1] + 12.0)
+    # Members of one set, each in its own lane: every exit is its own, and in the region.
+    r = exit_region(a, window)
+    pts = [exit_point(a, window, lane_right_m=rm, lane_up_m=um)
+           for rm in (4.0, 12.0, 20.0) for um in (-6.0, 0.0, 6.0)]
+    assert min(np.linalg.norm(p - q) for i, p in enumerate(pts) for q in pts[:i]) >= 6.0
+    assert all(np.all(p >= r.lo - 1e-9) and np.all(p <= r.hi + 1e-9) for p in pts)
+    far = exit_point(a, window, lane_right_m=500.0)  # kept inside the region's inset
+    assert far[1] == pytest.approx(r.lo[1] + 5.0)
+
+
 def test_exit_point_steps_around_a_building_on_the_face():
     tower = Box((190.0, 140.0, 0.0), (20.0, 20.0, 100.0))
     a = grid((tower,))

@@ -71,6 +71,8 @@ def node_config(scn: FleetScenario, k: int, *, seed: int, vehicle_port: int,
                     "goal_m": [float(v) for v in scn.goals_m[k]], "autostart": True,
                     "plan_after_s": plan_after_s, "window": window},
         "status": {"interval_s": 60.0},
+        # Its own lane through the faces its set's route crosses (scenario.lane_of).
+        "planner": {"lane_right_m": scn.lanes_m[k][0], "lane_up_m": scn.lanes_m[k][1]},
     }
     if broadcast_port is not None:
         doc["broadcast"] = {"listen": f"udp:127.0.0.1:{broadcast_port}"}

@@ -26,6 +26,21 @@ FIRST_ICAO = 0xA10000
 # would collide on it as they take off or land, whatever the planner does.
 PAD_SPACING_M = 10.0
 CARRIER_SPREAD_HZ = 100e3  # each transmitter's carrier within +-100 kHz of 1090 MHz
+# The UAVs of one set share every face their route crosses; the attraction mechanism alone
+# sends each through the same point (the allowed region's centre), so a follower flies into
+# a UAV holding there (a 50-UAV run measured 0.02 m). Member j of a set flies lane j of a
+# 3 x 3 lattice instead (PlannerParams.lane_right_m/lane_up_m): right of its travel by 5, 15
+# or 25 m, and 8 m below, level with or above the centre (6 m apart, two members of a set
+# passed within 3.0 m); members nine apart (launched about 180 s apart at the paper's scale)
+# share a lane.
+LANE_RIGHT_M = (5.0, 15.0, 25.0)
+LANE_UP_M = (-8.0, 0.0, 8.0)
+
+
+def lane_of(member: int) -> tuple[float, float]:
+    """(right_m, up_m) of the lane of member `member` (0 first) of a start/goal set."""
+    j = member % (len(LANE_RIGHT_M) * len(LANE_UP_M))
+    return LANE_RIGHT_M[j % len(LANE_RIGHT_M)], LANE_UP_M[j // len(LANE_RIGHT_M)]
 
 
 @dataclass(frozen=True)
@@ -39,6 +54,7 @@ class FleetScenario:
     takeoffs_s: np.ndarray  # (N,) sorted
     icaos: list[int]
     offsets_hz: np.ndarray  # (N,)
+    lanes_m: list[tuple[float, float]]  # per UAV: (right_m, up_m) of its lane, lane_of()
 
     @property
     def n_uavs(self) -> int:
@@ -69,7 +85,8 @@ def build_scenario(n_uavs: int, seed: int, *, launch_window_s: float | None = No
         goals[members] = pads(air, pair.goal_m, len(members))
     icaos = [FIRST_ICAO + 7 * i for i in range(n_uavs)]
     offsets = rng.uniform(-CARRIER_SPREAD_HZ, CARRIER_SPREAD_HZ, n_uavs)
-    return FleetScenario(air, pairs, starts, goals, times, icaos, offsets)
+    lanes = [lane_of(k // len(pairs)) for k in range(n_uavs)]
+    return FleetScenario(air, pairs, starts, goals, times, icaos, offsets, lanes)
 
 
 def pads(airspace: Airspace, centre_m: np.ndarray, n: int,
