@@ -56,6 +56,8 @@ def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path
     assert max(run["plan_counts_max"]) >= 1
     assert run["occupancy"]["decoded"]["ground"]["peak"] >= 1
     assert run["cost"]["bursts"] == stats[0].bursts
+    mem = run["memory"]  # the fleet's and the channel's resident memory, every 10 sim s
+    assert mem["samples"] >= 10 and 50 < mem["start_mib"] <= mem["peak_mib"] < 4096
     assert all(u["events"] for u in run["uavs"])  # each service's own log of its flight
     assert (path.parent / "fleet_occupancy.png").stat().st_size > 10_000
 

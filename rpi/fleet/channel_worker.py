@@ -86,6 +86,11 @@ class ChannelProcess:
         self._outstanding = False
         self.samples = 0
 
+    @property
+    def pid(self) -> int | None:
+        """The worker process's id (for its memory)."""
+        return self._proc.pid
+
     def ready(self) -> bool:
         """True when the worker has answered the last request (or none is out)."""
         return not self._outstanding or self._conn.poll(0)

@@ -42,6 +42,7 @@ from rpi.view import uav_counts
 RECEIVERS = ("ground", "onboard", "both")
 WINDOWS = ("on", "off", "both")
 LOOP_S = 0.05  # wall seconds between passes of the loop
+MEMORY_EVERY_S = 10.0  # sim seconds between memory samples (report.json "memory")
 
 
 @dataclass(frozen=True)
@@ -110,12 +111,15 @@ class RunStats:
     behind_s: float = 0.0  # longest a pass ran over its LOOP_S
 
 
-def rss_mib() -> float:
-    """Current resident set (from /proc; peak RSS only grows)."""
+def rss_mib(pid: int | None = None) -> float:
+    """Current resident set of this process, or of process pid (from /proc; peak RSS only
+    grows); 0 for a pid that is gone."""
     try:
-        with open("/proc/self/statm", encoding="ascii") as fh:
+        with open(f"/proc/{'self' if pid is None else pid}/statm", encoding="ascii") as fh:
             return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
     except OSError:
+        if pid is not None:
+            return 0.0
         return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
@@ -169,6 +173,7 @@ class FleetRun:
         self._devnull: TextIO = open(os.devnull, "w", encoding="utf-8")  # noqa: SIM115
         self._next_sample = 0.0
         self._next_broadcast = 0.0
+        self._next_memory_s = 0.0
         self._last_counts = np.zeros(scn.airspace.n_cells)
         self._horizon_done = -np.inf  # the channel is decoded up to here
         self._pending: list[Burst] = []  # bursts not yet decoded (sent after the horizon)
@@ -402,6 +407,10 @@ class FleetRun:
         self.plan_counts_max.append(max(held, default=0))
         self.record.tick(t_s, true_pos_m=truth, true_counts=true_counts,
                          decoded_counts=decoded, picture_errors_m=errors)
+        if t_s >= self._next_memory_s:  # the fleet's process and the channel's, together
+            self._next_memory_s = t_s + MEMORY_EVERY_S
+            pid = self.channel.pid if self.channel is not None else None
+            self.record.memory(t_s, rss_mib() + (rss_mib(pid) if pid is not None else 0.0))
 
     def _finish(self) -> None:
         rec, st = self.record, self.stats
