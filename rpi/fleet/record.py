@@ -23,6 +23,7 @@ class Conflict:
     uav_a: int
     uav_b: int
     distance_m: float
+    where_m: tuple[float, float, float] = (float("nan"),) * 3  # midway between the two
 
 
 @dataclass
@@ -226,5 +227,7 @@ class FleetRecord:
         # Only the pairs under the margin are visited (the runner checks many times a second).
         for j in np.flatnonzero(du < self.margin_m):
             a, b = iu[0][j], iu[1][j]
-            self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(du[j])))
+            mid = (p[a] + p[b]) / 2.0
+            self.conflicts.append(Conflict(t_s, int(idx[a]), int(idx[b]), float(du[j]),
+                                           (float(mid[0]), float(mid[1]), float(mid[2]))))
         self._closest_since_tick_m = min(self._closest_since_tick_m, dmin)

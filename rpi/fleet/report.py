@@ -191,10 +191,12 @@ def conflicts(record: FleetRecord) -> dict[str, Any]:
         if e is not None and c.t_s - e["to_s"] <= 1.5 * dt:
             e["to_s"] = c.t_s
             e["samples"] += 1
-            e["min_m"] = min(e["min_m"], c.distance_m)
+            if c.distance_m < e["min_m"]:
+                e["min_m"], e["where_m"] = c.distance_m, _rounded(np.asarray(c.where_m))
             continue
         e = {"uavs": list(key), "icaos": [_hex(record.uavs[k].icao) for k in key],
-             "from_s": c.t_s, "to_s": c.t_s, "samples": 1, "min_m": c.distance_m}
+             "from_s": c.t_s, "to_s": c.t_s, "samples": 1, "min_m": c.distance_m,
+             "where_m": _rounded(np.asarray(c.where_m))}
         open_[key] = e
         enc.append(e)
     return {"samples": len(record.conflicts), "encounters": len(enc),
@@ -234,6 +236,8 @@ def uav_report(u: UavTrack, index: int, record: FleetRecord) -> dict[str, Any]:
         "planned_m": _rounded(u.planned_m),
         "replanned_m": [_rounded(wp) for _, wp in u.replans],
         "flown_m": _rounded(_thin(flown, MAX_TRACK_POINTS)),
+        "flown_t_s": np.round(_thin(np.asarray(u.flown_t_s, float), MAX_TRACK_POINTS),
+                              1).tolist(),
     }
 
 
