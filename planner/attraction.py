@@ -105,9 +105,9 @@ def exit_point(
     lane_right_m: float = 0.0,
     lane_up_m: float = 0.0,
 ) -> np.ndarray:
-    """The exit point: the free point of the allowed region nearest its centre, or with a
-    lane, nearest the point lane_right_m to the right of the direction of travel and
-    lane_up_m above the centre (`lane_target`).
+    """The exit point: the free point of the allowed region nearest its centre; with a lane,
+    that point moved lane_right_m to the right of the direction of travel and lane_up_m up
+    (`lane_offset`, `_in_lane`).
 
     With `rng`, a random free point instead (the paper's no-attraction baseline, with
     `attraction=False`: a random exit on the face); the other rules below still apply.
@@ -130,55 +130,104 @@ def exit_point(
     for reg, use_pitch, use_turn in tries:
         if (use_pitch and not pitched) or (use_turn and not turned):
             continue
-        target = lane_target(reg, _travel_sign(airspace, window), lane_right_m, lane_up_m,
-                             inset_m)
-        pts = _free_points_by_centre(airspace, reg, margin_m, inset_m, samples, roomy_m, rng,
-                                     target)
+        pts = _free_points_by_centre(airspace, reg, margin_m, inset_m, samples, roomy_m, rng)
+        ok = np.ones(len(pts), bool)
         if use_pitch and entry is not None and max_pitch_deg is not None:
-            e = np.asarray(entry, dtype=float)
-            ok = _pitch_ok(e[None], pts, max_pitch_deg)
-            if after is not None:
-                ok &= _pitch_ok(pts, np.asarray(after, dtype=float)[None], max_pitch_deg)
-            if use_turn and heading_from is not None and max_turn_deg is not None:
-                ok &= _turn_ok(np.asarray(heading_from, dtype=float), e, pts, max_turn_deg)
-            pts = pts[ok]
+            ok = _rules_ok(pts, entry, after, max_pitch_deg,
+                           heading_from if use_turn else None, max_turn_deg)
+        pts = pts[ok]
         if len(pts):
-            return pts[0].copy()
+            if lane_right_m == 0.0 and lane_up_m == 0.0:
+                return pts[0].copy()
+            return _in_lane(airspace, reg, pts, moves(airspace, window),
+                            lane_right_m, lane_up_m, inset_m, margin_m, roomy_m,
+                            entry if use_pitch else None, after, max_pitch_deg,
+                            heading_from if use_turn else None, max_turn_deg)
     raise NoExitError(
         f"no point on the face from cell {window[0]} into cell {window[1]} is clear of buildings"
     )
 
 
-def _travel_sign(airspace: Airspace, window: list[int]) -> int:
-    return moves(airspace, window[:2])[0][1]
+def lane_offset(window_moves: list[Move], right_m: float, up_m: float) -> np.ndarray:
+    """The vector from the centre lane's exit to a lane's on the window's exit face:
+    right_m to the right of the direction of travel and up_m up.
 
-
-def lane_target(region: FaceRegion, sign: int, right_m: float, up_m: float,
-                inset_m: float = 5.0) -> np.ndarray | None:
-    """The point a lane's exit is drawn to: the region's centre moved right_m to the right of
-    the direction of travel (the face normal, `sign` along `region.axis`) and up_m up, kept
-    within the region's inset; None for the centre lane (0, 0).
-
-    Right of travel is travel x up: flying east, south. Flows through one face in opposite
-    directions keep to opposite sides, as traffic keeping right does. Through a floor or a
-    ceiling (travel up or down) "right" is east when climbing and west when descending, and
-    "up" is north.
+    Through a wall (the first move horizontal) travel is the face normal and right is
+    travel x up: flying east, south. Flows through one face in opposite directions keep to
+    opposite sides, as traffic keeping right does, and lanes keep their order through turns
+    (right stays right, as on a road). Through a floor or a ceiling travel is taken from the
+    window's next horizontal move (east when it has none): right is right of it and "up" is
+    ahead along it, so the order of the lanes is the same on the walls before and after.
     """
-    if right_m == 0.0 and up_m == 0.0:
-        return None
-    axis = region.axis
-    travel = np.zeros(3)
-    travel[axis] = sign
-    if axis == 2:
-        right, up = np.array([float(sign), 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
-    else:
-        right, up = np.cross(travel, [0.0, 0.0, 1.0]), np.array([0.0, 0.0, 1.0])
+    axis, _ = window_moves[0]
+    z = np.array([0.0, 0.0, 1.0])
+    if axis != 2:
+        travel = np.zeros(3)
+        travel[axis] = window_moves[0][1]
+        return right_m * np.cross(travel, z) + up_m * z
+    forward = np.array([1.0, 0.0, 0.0])
+    for ax2, sgn2 in window_moves[1:]:
+        if ax2 != 2:
+            forward = np.zeros(3)
+            forward[ax2] = sgn2
+            break
+    return right_m * np.cross(forward, z) + up_m * forward
+
+
+def _inset(region: FaceRegion, inset_m: float) -> tuple[np.ndarray, np.ndarray]:
     lo, hi = region.lo.copy(), region.hi.copy()
     for a in range(3):
-        if a != axis:
+        if a != region.axis:
             pad = min(inset_m, 0.25 * (hi[a] - lo[a]))
             lo[a], hi[a] = lo[a] + pad, hi[a] - pad
-    return np.clip(region.centre + right_m * right + up_m * up, lo, hi)
+    return lo, hi
+
+
+def _rules_ok(pts: np.ndarray, entry: np.ndarray | None, after: np.ndarray | None,
+              max_pitch_deg: float | None, heading_from: np.ndarray | None,
+              max_turn_deg: float | None) -> np.ndarray:
+    """Which exit points keep the pitch rule (entry -> exit, exit -> after) and, with
+    heading_from, the turn rule at the entry."""
+    ok = np.ones(len(pts), bool)
+    if entry is None or max_pitch_deg is None:
+        return ok
+    e = np.asarray(entry, dtype=float)
+    ok &= _pitch_ok(e[None], pts, max_pitch_deg)
+    if after is not None:
+        ok &= _pitch_ok(pts, np.asarray(after, dtype=float)[None], max_pitch_deg)
+    if heading_from is not None and max_turn_deg is not None:
+        ok &= _turn_ok(np.asarray(heading_from, dtype=float), e, pts, max_turn_deg)
+    return ok
+
+
+def _in_lane(airspace: Airspace, region: FaceRegion, allowed: np.ndarray,
+             window_moves: list[Move],
+             right_m: float, up_m: float, inset_m: float, margin_m: float, roomy_m: float,
+             entry: np.ndarray | None, after: np.ndarray | None, max_pitch_deg: float | None,
+             heading_from: np.ndarray | None, max_turn_deg: float | None) -> np.ndarray:
+    """A lane's exit: the centre lane's (`allowed[0]`, the first of the points that met the
+    rules) moved by the lane's offset, kept in the region's inset, where it meets the same
+    rules; else the allowed point nearest that target. Moving the chosen point, rather than
+    starting the search elsewhere, keeps lanes apart where a rule (pitch, turn, a building)
+    draws every search to the same allowed point; where a wall cuts the lateral offset, the
+    nearest allowed point keeps the vertical one."""
+    chosen = allowed[0]
+    lo, hi = _inset(region, inset_m)
+    target = np.clip(chosen + lane_offset(window_moves, right_m, up_m), lo, hi)
+    # Roomy where `chosen` was (more than roomy_m beyond the margin: _free_points_by_centre),
+    # or half as roomy: a lane 11 m from a wall still leaves the next cell room to turn.
+    static = list(airspace.static)
+    need_m = min(float(clearance_m(chosen[None], static)[0]), margin_m + roomy_m / 2.0)
+    cands = np.concatenate([target[None], allowed])
+    ok = clearance_m(cands, static) >= need_m
+    ok[0] &= bool(_rules_ok(target[None], entry, after, max_pitch_deg, heading_from,
+                            max_turn_deg)[0])
+    if ok[0]:
+        return target
+    rest = cands[1:][ok[1:]]
+    if not len(rest):
+        return chosen.copy()
+    return rest[int(np.argmin(np.linalg.norm(rest - target, axis=1)))].copy()
 
 
 def horizontal_turns_deg(points: np.ndarray) -> np.ndarray:
@@ -202,11 +251,9 @@ def _free_points_by_centre(
     airspace: Airspace, region: FaceRegion, margin_m: float, inset_m: float, samples: int,
     roomy_m: float = 0.0,
     rng: np.random.Generator | None = None,
-    target: np.ndarray | None = None,
 ) -> np.ndarray:
     """Grid points of the region clear of buildings, roomy ones first, then nearest the centre
-    (with `target`: the target itself first, then the grid nearest it; with `rng`: in random
-    order)."""
+    (with `rng`: in random order)."""
     lo, hi = region.lo.copy(), region.hi.copy()
     # Keep away from the face's edges so the point lies inside both neighbouring cells only.
     for a in range(3):
@@ -224,9 +271,6 @@ def _free_points_by_centre(
     pts[:, axes[0]] = uu.ravel()
     pts[:, axes[1]] = vv.ravel()
     centre = (lo + hi) / 2.0
-    if target is not None:  # off the grid: lanes closer than its spacing stay apart
-        pts = np.concatenate([np.asarray(target, dtype=float)[None], pts])
-        centre = pts[0]
     order = (np.argsort(np.linalg.norm(pts - centre, axis=1), kind="stable") if rng is None
              else rng.permutation(len(pts)))
     pts = pts[order]

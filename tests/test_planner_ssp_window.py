@@ -136,6 +136,11 @@ def test_a_lane_moves_the_exit_right_of_travel_and_up_within_the_region():
            for rm in (4.0, 12.0, 20.0) for um in (-6.0, 0.0, 6.0)]
     assert min(np.linalg.norm(p - q) for i, p in enumerate(pts) for q in pts[:i]) >= 6.0
     assert all(np.all(p >= r.lo - 1e-9) and np.all(p <= r.hi + 1e-9) for p in pts)
+    # Down through a floor, then east: right of that east move (south), "up" is ahead (east),
+    # so the lanes keep the order they have on the walls before and after.
+    floor = [32, 7, 8]
+    moved = exit_point(a, floor, lane_right_m=10.0, lane_up_m=5.0) - exit_point(a, floor)
+    assert moved.tolist() == [5.0, -10.0, 0.0]
     far = exit_point(a, window, lane_right_m=500.0)  # kept inside the region's inset
     assert far[1] == pytest.approx(r.lo[1] + 5.0)
 

@@ -38,9 +38,15 @@ LANE_UP_M = (-8.0, 0.0, 8.0)
 
 
 def lane_of(member: int) -> tuple[float, float]:
-    """(right_m, up_m) of the lane of member `member` (0 first) of a start/goal set."""
-    j = member % (len(LANE_RIGHT_M) * len(LANE_UP_M))
-    return LANE_RIGHT_M[j % len(LANE_RIGHT_M)], LANE_UP_M[j // len(LANE_RIGHT_M)]
+    """(right_m, up_m) of the lane of member `member` (0 first) of a start/goal set.
+
+    The lattice is walked on diagonals, so members launched one after the other differ in
+    both coordinates: where a wall next to the face leaves no room to the right, their
+    heights still differ."""
+    n = len(LANE_RIGHT_M)
+    j = member % (n * len(LANE_UP_M))
+    col, row = j % n, (j % n + j // n) % len(LANE_UP_M)
+    return LANE_RIGHT_M[col], LANE_UP_M[row]
 
 
 @dataclass(frozen=True)
