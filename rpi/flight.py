@@ -9,7 +9,7 @@ waypoints 1..last after a NAV_TAKEOFF over the start, as a multirotor takes off 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -113,12 +113,22 @@ def plan_initial(airspace: Airspace, uav_counts: np.ndarray, start: np.ndarray,
                  ) -> tuple[Route, list[ReplanInfo]]:
     """SSP + PSO-RRT from start to goal with the sudden obstacles in each cell's cost; then a
     Bi-RRT detour around any that the route still runs into (one that holds a cell's entry
-    or exit point, which planner.route leaves out of that cell)."""
+    or exit point, which planner.route leaves out of that cell).
+
+    A UAV with a lane (PlannerParams.lane_right_m/lane_up_m) whose lane admits no route
+    (an exit moved off the centre can leave a cell no path within the turn limit) plans once
+    more in the centre lane: better the shared points than no flight."""
+    boxes = list((sudden or {}).values())
     scenario = RouteScenario(airspace, np.asarray(uav_counts), np.asarray(start, float),
                              np.asarray(goal, float), params)
-    res = plan_route(scenario, rng, progress=progress, sudden=list((sudden or {}).values()))
+    res = plan_route(scenario, rng, progress=progress, sudden=boxes)
+    if not res.feasible and (params.lane_right_m != 0.0 or params.lane_up_m != 0.0):
+        params = replace(params, lane_right_m=0.0, lane_up_m=0.0)
+        scenario = replace(scenario, params=params)
+        res = plan_route(scenario, rng, progress=progress, sudden=boxes)
     if not res.feasible:
-        raise PlanError(f"no route from {list(start)} to {list(goal)}: {res.note}")
+        ends = [np.round(np.asarray(p, float), 1).tolist() for p in (start, goal)]
+        raise PlanError(f"no route from {ends[0]} to {ends[1]}: {res.note}")
     route = Route.from_result(res)
     infos = []
     for oid, box in (sudden or {}).items():

@@ -106,3 +106,29 @@ def test_mission_check_after_reconnect_judges_params_as_the_upload_verify_does(t
     moved[3] = replace(moved[3], y=moved[3].y + 50)
     assert any("position" in d for d in mission_differences(sent, moved, is_px4=False,
                                                               is_ardupilot=True))
+
+
+def test_a_lane_that_admits_no_route_falls_back_to_the_centre_lane() -> None:
+    """UAV 2 of the 50-UAV fleet (seed 1): in its lane no path leaves cell 3 within the turn
+    limit; plan_initial flies it in the centre lane rather than not at all."""
+    import dataclasses
+
+    from planner.route import RouteScenario, plan_route
+    from rpi.fleet.node import node_config
+    from rpi.fleet.scenario import build_scenario
+    from rpi.flight import plan_initial
+    from rpi.service import Service
+
+    scn = build_scenario(50, 1)
+    cfg = node_config(scn, 2, seed=1, vehicle_port=1, broadcast_port=None, window=True,
+                      plan_after_s=2.0)
+    svc = Service(cfg, static=list(scn.airspace.static))
+    assert (svc.params.lane_right_m, svc.params.lane_up_m) != (0.0, 0.0)
+    counts = np.zeros(scn.airspace.n_cells)
+    lane = RouteScenario(svc.airspace, counts, scn.starts_m[2], scn.goals_m[2], svc.params)
+    assert not plan_route(lane, svc._rng("plan")).feasible  # what the fallback is for
+    route, _ = plan_initial(svc.airspace, counts, scn.starts_m[2], scn.goals_m[2], svc.params,
+                            svc._rng("plan"))
+    centre = dataclasses.replace(svc.params, lane_right_m=0.0, lane_up_m=0.0)
+    again = plan_route(dataclasses.replace(lane, params=centre), svc._rng("plan"))
+    assert again.feasible and route.cells == again.cells
