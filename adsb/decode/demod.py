@@ -477,33 +477,36 @@ def _valid_df(df):
     return df in (0, 4, 5, 11, 16, 17, 18, 20, 21)
 
 
-@njit(cache=True)
-def _mlse_pass(m, a, w0, w1, w2, nb, back):
-    # Viterbi over the bits; the state is the previous bit. Samples a+2j and a+2j+1 hold
-    # only bits j-1 and j: a 1 starts its pulse in sample a+2j, a 0 in a+2j+1, and a pulse
-    # spreads over three samples as (w0, w1, w2).
-    c0 = (m[a] - 0.0) ** 2 + (m[a + 1] - w0) ** 2  # the preamble's quiet end before bit 0
-    c1 = (m[a] - w0) ** 2 + (m[a + 1] - w1) ** 2
-    for j in range(1, nb):
+@njit(cache=True, inline="always")
+def _mlse_steps(m, a, w0, w1, w2, j0, j1, c0, c1, back):
+    # Viterbi over bits j0..j1-1 from the costs (c0, c1) of the fit up to bit j0 - 1
+    # ending in a 0 or a 1; returns the new costs. The state is the previous bit. Samples
+    # a+2j and a+2j+1 hold only bits j-1 and j: a 1 starts its pulse in sample a+2j, a 0
+    # in a+2j+1, and a pulse spreads over three samples as (w0, w1, w2). Each survivor is
+    # a select (the data makes a branch a coin toss); the previous 0 wins a tie.
+    for j in range(j0, j1):
         x0 = m[a + 2 * j]
         x1 = m[a + 2 * j + 1]
-        n0 = 1e300
-        n1 = 1e300
-        for prev in range(2):
-            cp = c0 if prev == 0 else c1
-            sp0 = w1 if prev == 0 else w2
-            sp1 = w2 if prev == 0 else 0.0
-            e0 = cp + (x0 - sp0) ** 2 + (x1 - (w0 + sp1)) ** 2
-            e1 = cp + (x0 - (w0 + sp0)) ** 2 + (x1 - (w1 + sp1)) ** 2
-            if e0 < n0:
-                n0 = e0
-                back[j, 0] = prev
-            if e1 < n1:
-                n1 = e1
-                back[j, 1] = prev
-        c0 = n0
-        c1 = n1
-    return 0 if c0 <= c1 else 1
+        e00 = c0 + (x0 - w1) ** 2 + (x1 - (w0 + w2)) ** 2
+        e01 = c0 + (x0 - (w0 + w1)) ** 2 + (x1 - (w1 + w2)) ** 2
+        e10 = c1 + (x0 - w2) ** 2 + (x1 - (w0 + 0.0)) ** 2
+        e11 = c1 + (x0 - (w0 + w2)) ** 2 + (x1 - (w1 + 0.0)) ** 2
+        b0 = e10 < e00
+        b1 = e11 < e01
+        back[j, 0] = b0
+        back[j, 1] = b1
+        c0 = e10 if b0 else e00
+        c1 = e11 if b1 else e01
+    return c0, c1
+
+
+@njit(cache=True, inline="always")
+def _mlse_trace(back, nb, last, bits):
+    # The bits of the best fit of nb bits ending in `last`, traced back; returns the DF.
+    bits[nb - 1] = last
+    for j in range(nb - 1, 0, -1):
+        bits[j - 1] = back[j, bits[j]]
+    return (bits[0] << 4) | (bits[1] << 3) | (bits[2] << 2) | (bits[3] << 1) | bits[4]
 
 
 @njit(cache=True)
@@ -522,25 +525,27 @@ def _slice_mlse(m, i0, work, back, bits):
     w1 = 0.25 * (m[i0 + 1] + m[i0 + 3] + m[i0 + 8] + m[i0 + 10])
     w2 = 0.5 * (m[i0 + 4] + m[i0 + 11])
     a = i0 + 16
-    # Most candidates in noise fail the DF: fit 8 bits first (cheap) and check it.
-    last = _mlse_pass(m, a, w0, w1, w2, 8, back)
-    bits[7] = last
-    for j in range(7, 0, -1):
-        bits[j - 1] = back[j, bits[j]]
-    if not _valid_df((bits[0] << 4) | (bits[1] << 3) | (bits[2] << 2) | (bits[3] << 1) | bits[4]):
+    # The costs before bit 1: the preamble's quiet end comes before bit 0.
+    c0 = (m[a] - 0.0) ** 2 + (m[a + 1] - w0) ** 2
+    c1 = (m[a] - w0) ** 2 + (m[a + 1] - w1) ** 2
+    # Most candidates in noise fail the DF: fit 8 bits first (cheap) and check it. The
+    # fit of 56 or 112 bits goes on from there (its first steps are the same), and the
+    # fit of 56 is the first 56 steps of the fit of 112, its costs kept aside.
+    c0, c1 = _mlse_steps(m, a, w0, w1, w2, 1, 8, c0, c1, back)
+    if not _valid_df(_mlse_trace(back, 8, 0 if c0 <= c1 else 1, bits)):
         return 0
+    c0, c1 = _mlse_steps(m, a, w0, w1, w2, 8, 56, c0, c1, back)
+    k0 = c0
+    k1 = c1
+    c0, c1 = _mlse_steps(m, a, w0, w1, w2, 56, 112, c0, c1, back)
     nbits = 112
-    for rnd in range(2):
-        last = _mlse_pass(m, a, w0, w1, w2, nbits, back)
-        bits[nbits - 1] = last
-        for j in range(nbits - 1, 0, -1):
-            bits[j - 1] = back[j, bits[j]]
-        df = (bits[0] << 4) | (bits[1] << 3) | (bits[2] << 2) | (bits[3] << 1) | bits[4]
-        if not _valid_df(df):
+    df = _mlse_trace(back, 112, 0 if c0 <= c1 else 1, bits)
+    if not _valid_df(df):
+        return 0
+    if df < 16:
+        nbits = 56  # short frame: its fit of 56 bits
+        if not _valid_df(_mlse_trace(back, 56, 0 if k0 <= k1 else 1, bits)):
             return 0
-        if df >= 16 or rnd == 1:
-            break
-        nbits = 56  # short frame: fit its 56 bits only
     for j in range(nbits):
         if j % 8 == 0:
             work[j >> 3] = 0
