@@ -1064,6 +1064,16 @@ def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
     return (c & S1_PULSES) != 0 and (on_tail or (c & S1_QUIET) != 0)
 
 
+@njit(cache=True, inline="always")
+def _next_hit(codes: np.ndarray, k: int, lim: int) -> int:
+    # The first k' in [k, lim) whose stage-1 code passes off a frame's tail (pulses and
+    # quiet parts), else lim. Its branch is taken for ~97 % of noise samples (predictable);
+    # testing the pulse bit first, as on a tail, is a coin toss in noise (46 % pass it).
+    while k < lim and codes[k] != S1_PULSES | S1_QUIET:
+        k += 1
+    return k
+
+
 @njit(cache=True)
 def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
                    p: KernelParams) -> bool:
@@ -1548,11 +1558,15 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     last = min(stop, m.size - int((PREAMBLE_US + 112.0) * sp) - 3)
     s1 = _stage1_codes(m, start, last, off, noise, p)
     while s < last:
-        if (s1[s - start] & S1_PULSES) == 0:  # most samples: a quick skip
-            s += 1
-            continue
         on_tail = (s < busy_end) | ((soft_lo <= s) & (s < soft_hi))
-        if not _stage1(s1, s - start, on_tail):
+        if not on_tail:
+            # Skip to the next hit, but not into the soft tail if it lies ahead (busy_end
+            # and the soft tail change only at a candidate, so nothing else turns on_tail).
+            lim = last if soft_lo <= s else min(last, int(math.ceil(soft_lo)))
+            s = start + _next_hit(s1, s - start, lim - start)
+            if s >= lim:
+                continue
+        elif not _stage1(s1, s - start, on_tail):
             s += 1
             continue
         stats[3] += 1
