@@ -203,6 +203,45 @@ class RunningSum:
         return _running_sum(m, self._buf)
 
 
+NOISE_BRACKET = (0.88, 1.14)  # around the last block's 20th percentile: where to look first
+
+
+@njit(cache=True)
+def _kth_near(x: np.ndarray, k: int, guess: np.float32, buf: np.ndarray) -> np.float32:
+    """The k-th smallest (from 0) of x if it lies in NOISE_BRACKET times guess, else -1.
+
+    With n_lo values below the bracket and n_hi up to its top, the k-th lies in it exactly
+    when n_lo <= k < n_hi, and is then the (k - n_lo)-th of the values in it: two counting
+    passes (no branch), and a sort of the ~7 % of the values that are in the bracket, in
+    place of a selection over all (np.partition, a copy and ~6 us a block). The neighbour
+    blocks' noise is alike, so nearly every block is found so; the value is the same. NaN
+    is in neither count nor the bracket, and is last in np.partition's order too.
+    """
+    lo = guess * np.float32(NOISE_BRACKET[0])
+    hi = guess * np.float32(NOISE_BRACKET[1])
+    n_lo = 0
+    n_hi = 0
+    for i in range(x.size):
+        v = x[i]
+        n_lo += v < lo
+        n_hi += v <= hi
+    if not (guess > 0.0 and n_lo <= k < n_hi):
+        return np.float32(-1.0)
+    cnt = 0
+    for i in range(x.size):
+        v = x[i]
+        buf[cnt] = v
+        cnt += (v >= lo) & (v <= hi)
+    for i in range(1, cnt):  # insertion sort: a few dozen values
+        v = buf[i]
+        j = i - 1
+        while j >= 0 and buf[j] > v:
+            buf[j + 1] = buf[j]
+            j -= 1
+        buf[j + 1] = v
+    return buf[k - n_lo]
+
+
 @njit(_F32(_F32, _INT, _INT), cache=True, nogil=True)
 def noise_floor(m, block, span):
     """Per-block noise mean, robust to traffic: from the block's 20th percentile.
@@ -219,9 +258,14 @@ def noise_floor(m, block, span):
         return out
     est = np.empty(nb, np.float32)
     k20 = (block // NOISE_STRIDE) // 5
+    buf = np.empty(block // NOISE_STRIDE + 1, np.float32)
+    q20 = np.float32(-1.0)  # the last block's 20th percentile
     for b in range(nb):
-        part = np.partition(m[b * block:(b + 1) * block:NOISE_STRIDE], k20)
-        est[b] = max(part[k20] * NOISE_Q20_TO_MEAN, np.float32(MIN_NOISE_MEAN))
+        part = m[b * block:(b + 1) * block:NOISE_STRIDE]
+        q20 = _kth_near(part, k20, q20, buf)
+        if q20 < 0.0:  # not in the bracket (the first block, a change of level): select
+            q20 = np.partition(part, k20)[k20]
+        est[b] = max(q20 * NOISE_Q20_TO_MEAN, np.float32(MIN_NOISE_MEAN))
     out = np.empty(nb + 1, np.float32)
     for b in range(nb):
         lo = max(0, b - span)
