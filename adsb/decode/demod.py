@@ -1118,6 +1118,88 @@ def _next_hit(codes: np.ndarray, k: int, lim: int) -> int:
     return k
 
 
+PULSE_SUM_J0 = -1  # the first sample a phase's pulses may touch, from the hit (_phase_t0)
+
+
+@njit(cache=True)
+def _pulse_weights(sp: float, n_phases: int) -> np.ndarray:
+    """w[j * MAX_PHASES + ph]: how much of sample s + PULSE_SUM_J0 + j lies in the four
+    pulse windows of phase ph of a hit at s (0 for ph >= n_phases), so that the phase's
+    four pulse integrals sum to the dot product of those weights and samples (in exact
+    arithmetic).
+
+    The phases start at fixed offsets from the whole sample s (_phase_t0): the same
+    weights hold for every hit.
+    """
+    half = 0.5 * sp
+    end = _phase_t0(0, n_phases - 1, n_phases) + PULSES_US[3] * sp + half
+    w = np.zeros((int(math.ceil(end)) - PULSE_SUM_J0 + 1, MAX_PHASES), np.float64)
+    for ph in range(n_phases):
+        t0 = _phase_t0(0, ph, n_phases)
+        for a in range(4):
+            x0 = t0 + PULSES_US[a] * sp
+            x1 = x0 + half
+            for j in range(int(math.floor(x0)), int(math.ceil(x1))):
+                w[j - PULSE_SUM_J0, ph] += max(0.0, min(x1, j + 1.0) - max(x0, float(j)))
+    return w.astype(np.float32).ravel()
+
+
+@njit(cache=True)
+def _pulse_sum_slack(m: np.ndarray, sp: float, n_weights: int) -> tuple[float, float]:
+    """(relative, absolute) slack of the pulse-sum bound (_pulse_sum_passes) against the
+    preamble test's own arithmetic; (-1, 0) when m is not finite (no bound then).
+
+    The bound is a float32 dot product of non-negative terms: within (n + 2) * 2^-24 of
+    the exact pulse sum, relative. The preamble test reads the running sum c (float64):
+    within a window it is off by the roundings of its own few steps, each under
+    ulp(max |c|) <= (m.size * max |m|) * 2^-52, and its window edges by the rounding of
+    s + offset, under (m.size + 1024) * 2^-53 samples, each costing at most max |m|.
+    Both are taken 4-8 times over.
+    """
+    bits = m.view(np.uint32)
+    top = np.uint32(0)
+    for i in range(bits.size):
+        top = max(top, bits[i] & np.uint32(0x7FFFFFFF))  # |m| as bits (no branch)
+    if top >= np.uint32(0x7F800000):  # inf or NaN
+        return -1.0, 0.0
+    mmax = float(np.array([top], np.uint32).view(np.float32)[0])
+    n = float(m.size)
+    per_edge = (0.5 * sp + 8.0) * n * mmax * 2.0 ** -50 + mmax * (n + 1024.0) * 2.0 ** -50
+    return (n_weights + 8.0) * 2.0 ** -23 + 1e-9, 8.0 * per_edge
+
+
+PULSE_SUM_GATE = 9.0  # stage 1's four pulse samples sum under this many noise means: bound first
+
+
+@njit(cache=True, inline="always")
+def _stage1_pulses(m: np.ndarray, s: int, off: tuple) -> float:
+    # Stage 1's four pulse samples at s (each the larger of two), summed.
+    return (max(m[s + off[0]], m[s + off[0] + 1]) + max(m[s + off[1]], m[s + off[1] + 1])
+            + max(m[s + off[2]], m[s + off[2] + 1]) + max(m[s + off[3]], m[s + off[3] + 1]))
+
+
+@njit(cache=True, inline="always")
+def _pulse_sum_passes(m: np.ndarray, s: int, w: np.ndarray, acc: np.ndarray,
+                      lim: float) -> bool:
+    # Whether the four pulses of any phase of the hit at s may sum over lim (a bound,
+    # _pulse_weights, w flat by rows): the samples from s + PULSE_SUM_J0 times w's rows,
+    # accumulated by phase. No branch and unsigned indices, and the phase loops run to
+    # acc.size (not a constant, which LLVM unrolls before it can vectorise them).
+    nph = acc.size
+    for ph in range(nph):
+        acc[ph] = np.float32(0.0)
+    base = np.uint64(s + PULSE_SUM_J0)
+    for j in range(w.size // nph):
+        v = m[base + np.uint64(j)]
+        row = np.uint64(j * nph)
+        for ph in range(nph):
+            acc[np.uint64(ph)] += w[row + np.uint64(ph)] * v
+    above = False
+    for ph in range(nph):
+        above |= acc[ph] > lim
+    return above
+
+
 @njit(cache=True)
 def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
                    p: KernelParams) -> bool:
@@ -1601,6 +1683,13 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     s = start
     last = min(stop, m.size - int((PREAMBLE_US + 112.0) * sp) - 3)
     s1 = _stage1_codes(m, start, last, off, noise, p)
+    # A preamble passes at a phase only if its mean pulse is over pulse_to_noise noise
+    # means (on a frame's tail too): the pulse-sum bound over all phases at once rejects
+    # ~93 % of noise hits before the coarse and phase tests, and only hits those reject.
+    pw = _pulse_weights(sp, p.n_phases)
+    acc = np.zeros(max(MAX_PHASES, p.n_phases), np.float32)  # (a size LLVM cannot fold)
+    rel, slack = _pulse_sum_slack(m, sp, pw.size // MAX_PHASES)
+    pulse_k = 4.0 * (0.5 * sp) * p.pulse_to_noise  # the pulse sum's threshold per noise mean
     while s < last:
         on_tail = (s < busy_end) | ((soft_lo <= s) & (s < soft_hi))
         if not on_tail:
@@ -1615,6 +1704,12 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
             continue
         stats[3] += 1
         nl = noise[s // NOISE_BLOCK]
+        if (not on_tail and rel >= 0.0 and s + PULSE_SUM_J0 >= 0
+                and _stage1_pulses(m, s, off) < PULSE_SUM_GATE * nl
+                and not _pulse_sum_passes(m, s, pw, acc,
+                                          pulse_k * nl - rel * abs(pulse_k * nl) - slack)):
+            s += 1
+            continue
         if not on_tail and p.coarse > 0.0 and not _coarse_phases(c, m, s, sp, nl, p):
             s += 1
             continue
