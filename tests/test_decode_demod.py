@@ -538,3 +538,72 @@ def test_phases_on_a_tail_alternate_by_preamble_and_by_data() -> None:
                 if ph not in want:
                     want.append(ph)
         assert list(pt.order) == want
+
+
+def test_noise_percentile_near_the_last_is_np_partitions() -> None:
+    # noise_floor's bracketed selection (_kth_near) gives np.partition's k-th value when
+    # it lies in the bracket around the guess, and says so (-1) otherwise; ties and NaN.
+    from adsb.decode.demod import NOISE_BRACKET, _kth_near
+
+    rng = np.random.default_rng(49)
+    buf = np.empty(300, np.float32)
+    found = 0
+    for trial in range(400):
+        x = np.abs(rng.normal(0, 0.1, 256)).astype(np.float32)
+        if trial % 3 == 1:
+            x = np.round(x * 64) / np.float32(64)  # many ties
+        if trial % 5 == 2:
+            x[rng.integers(0, 256, 20)] = np.nan
+        k = int(rng.integers(0, 256))
+        want = np.partition(x, k)[k]
+        guess = np.float32(want * rng.uniform(0.8, 1.2)) if trial % 7 else np.float32(0)
+        got = _kth_near(x[::1], k, guess, buf)
+        inside = guess > 0 and NOISE_BRACKET[0] * guess <= want <= NOISE_BRACKET[1] * guess
+        if got >= 0:
+            found += 1
+            assert got == want
+        else:
+            assert not inside or np.isnan(want)
+    assert found > 200
+
+
+@pytest.mark.parametrize(("rate_hz", "n_phases"), [(2.0e6, 32), (2.4e6, 32), (2.4e6, 7),
+                                                   (8.0e6, 32)])
+def test_pulse_sum_bound_rejects_only_what_the_preamble_test_rejects(
+        rate_hz: float, n_phases: int) -> None:
+    # The scan skips a stage-1 hit when no phase's pulse sum can pass (_pulse_sum_passes):
+    # it must never skip one at which a phase's mean pulse passes the preamble test, on
+    # noise and on the real capture, and it must skip most noise hits (else it is no gain).
+    from adsb.decode import demod
+    from adsb.decode.iq import magnitude
+
+    rng = np.random.default_rng(50)
+    p = demod.DemodParams(n_phases=n_phases).kernel()
+    sp = rate_hz / 1e6
+    noise_iq = (rng.normal(0, 0.05, (int(0.1 * rate_hz), 2)) @ [1, 1j]).astype(np.complex64)
+    inputs = [magnitude(to_bytes(noise_iq, "cu8"), "cu8")]
+    if rate_hz == 2.0e6:
+        inputs.append(magnitude(MODES1.read_bytes()[:400_000], "cu8"))
+    for m in inputs:
+        noise = demod.noise_floor(m, demod.NOISE_BLOCK, demod.NOISE_SPAN)
+        c = demod.RunningSum().of(m)
+        last = m.size - int(130 * sp)
+        codes = demod._stage1_codes(m, 2, last, demod._stage1_offsets(sp), noise, p)
+        w = demod._pulse_weights(sp, n_phases)
+        acc = np.zeros(demod.MAX_PHASES, np.float32)
+        rel, slack = demod._pulse_sum_slack(m, sp, w.size // demod.MAX_PHASES)
+        assert rel >= 0.0
+        hits = passing = skipped = 0
+        for s in np.flatnonzero(codes & demod.S1_PULSES)[:3000] + 2:
+            nl = float(noise[s // demod.NOISE_BLOCK])
+            lim = 2.0 * sp * p.pulse_to_noise * nl
+            bound = demod._pulse_sum_passes(m, int(s), w, acc, lim - rel * lim - slack)
+            exact = any(demod._preamble(c, m, demod._phase_t0(int(s), ph, n_phases), sp)[1]
+                        > p.pulse_to_noise * nl for ph in range(n_phases))
+            hits += 1
+            passing += exact
+            skipped += not bound
+            assert bound or not exact, f"sample {s}"
+        assert hits > 500 and (passing > 0 or sp > 3.0)  # (8 Msps noise: few pass at all)
+        if m is inputs[0]:
+            assert skipped > 0.8 * (hits - passing)
