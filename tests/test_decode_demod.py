@@ -607,3 +607,19 @@ def test_pulse_sum_bound_rejects_only_what_the_preamble_test_rejects(
         assert hits > 500 and (passing > 0 or sp > 3.0)  # (8 Msps noise: few pass at all)
         if m is inputs[0]:
             assert skipped > 0.8 * (hits - passing)
+
+
+def test_magnitude_compiled_lookup_is_numpys() -> None:
+    # The compiled table lookup (bytes: read-only; bytearray: writable) gives numpy's
+    # fancy-indexed lookup; an unaligned buffer takes numpy's path.
+    from adsb.decode import iq
+
+    rng = np.random.default_rng(51)
+    raw = rng.integers(0, 256, 20_002, np.uint8).tobytes()
+    for fmt in ("cu8", "cs8"):
+        want = iq._LUT[fmt][np.frombuffer(raw[:20_000], "<u2")]
+        for src in (raw[:20_000], bytearray(raw[:20_000]), memoryview(raw)[1:20_001]):
+            got = iq.magnitude(src, fmt)
+            ref = want if not isinstance(src, memoryview) else \
+                iq._LUT[fmt][np.frombuffer(src, "<u2")]
+            assert got.dtype == np.float32 and np.array_equal(got, ref)
