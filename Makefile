@@ -14,7 +14,7 @@ STAMP_TEST := $(VENV)/.installed-test
 # the live map's test drives (through Playwright's executable_path: no browser download).
 # systemd brings systemd-analyze, which scores the hardened unit offline (tests/test_rpi_unit.py);
 # no running systemd needed.
-APT_TEST := dump1090-mutability chromium systemd
+APT_TEST := dump1090-mutability chromium systemd util-linux
 SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
 $(VPY):

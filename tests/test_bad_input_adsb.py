@@ -52,11 +52,26 @@ def test_encode_output_paths_are_checked_first(tmp_path, capsys, monkeypatch) ->
     assert sorted(p.name for p in tmp_path.iterdir()) == ["dir", "t.csv"]
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
-def test_encode_into_a_folder_without_permission(tmp_path, capsys) -> None:
+def bound_by_file_modes(argv: list[str]) -> list[str]:
+    """argv as a process that file modes bind: root writes anywhere through CAP_DAC_OVERRIDE
+    (and reads through CAP_DAC_READ_SEARCH), so as root it runs under util-linux's setpriv
+    (make apt-test) with both dropped; what it owns it still reads, by the owner's bits."""
+    if os.geteuid() != 0:
+        return argv
+    caps = "-dac_override,-dac_read_search"
+    return ["setpriv", f"--inh-caps={caps}", f"--bounding-set={caps}", "--", *argv]
+
+
+def test_encode_into_a_folder_without_permission(tmp_path) -> None:
     ro = tmp_path / "ro"
     ro.mkdir(mode=0o500)
-    assert "permission" in fails_cleanly(capsys, [*STATE, "--iq", str(ro / "x.cu8")], "iq")
+    argv = [sys.executable, "-m", "rpi.cli", *STATE, "--iq", str(ro / "x.cu8")]
+    p = subprocess.run(bound_by_file_modes(argv), capture_output=True, text=True, timeout=120,
+                       cwd=REPO)
+    lines = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == 2 and p.stdout == "", (p.returncode, p.stdout, p.stderr)
+    assert len(lines) == 1 and "iq" in lines[0] and "permission" in lines[0], p.stderr
+    assert list(ro.iterdir()) == []
 
 
 @pytest.mark.parametrize(("rows", "field"), [
