@@ -131,11 +131,8 @@ def exit_point(
         if (use_pitch and not pitched) or (use_turn and not turned):
             continue
         pts = _free_points_by_centre(airspace, reg, margin_m, inset_m, samples, roomy_m, rng)
-        ok = np.ones(len(pts), bool)
-        if use_pitch and entry is not None and max_pitch_deg is not None:
-            ok = _rules_ok(pts, entry, after, max_pitch_deg,
-                           heading_from if use_turn else None, max_turn_deg)
-        pts = pts[ok]
+        pts = pts[_rules_ok(pts, entry if use_pitch else None, after, max_pitch_deg,
+                            heading_from if use_turn else None, max_turn_deg)]
         if len(pts):
             if lane_right_m == 0.0 and lane_up_m == 0.0:
                 return pts[0].copy()
@@ -175,6 +172,8 @@ def lane_offset(window_moves: list[Move], right_m: float, up_m: float) -> np.nda
 
 
 def _inset(region: FaceRegion, inset_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """The region kept inset_m (at most a quarter of its width) from the face's edges, so
+    a point in it lies inside the two neighbouring cells only."""
     lo, hi = region.lo.copy(), region.hi.copy()
     for a in range(3):
         if a != region.axis:
@@ -254,14 +253,7 @@ def _free_points_by_centre(
 ) -> np.ndarray:
     """Grid points of the region clear of buildings, roomy ones first, then nearest the centre
     (with `rng`: in random order)."""
-    lo, hi = region.lo.copy(), region.hi.copy()
-    # Keep away from the face's edges so the point lies inside both neighbouring cells only.
-    for a in range(3):
-        if a == region.axis:
-            continue
-        pad = min(inset_m, 0.25 * (hi[a] - lo[a]))
-        lo[a] += pad
-        hi[a] -= pad
+    lo, hi = _inset(region, inset_m)
     axes = [a for a in range(3) if a != region.axis]
     u = np.linspace(lo[axes[0]], hi[axes[0]], samples)
     v = np.linspace(lo[axes[1]], hi[axes[1]], samples)
