@@ -139,6 +139,7 @@ class Autopilot:
         self._jumps: dict[int, int] = {}
         self._hold: tuple[float, float, float] | None = None
         self._guided: tuple[float, float, float] | None = None
+        self._escape: tuple[float, float, float] | None = None  # AVOID_ADSB's target
         self._rtl_phase = ""
         self._landed = True
         self._idle_s = 0.0
@@ -360,9 +361,11 @@ class Autopilot:
         # raising the throttle"; otherwise MAV_CMD_MISSION_START starts the mission.
         return bool(int(self.params.get("AUTO_OPTIONS")) & 2)
 
-    def set_mode(self, mode: str) -> None:
-        """Change flight mode, refusing what the flight stack would refuse."""
-        if mode not in FLOWN_MODES or (mode == "TAKEOFF" and self.flavor != "px4"):
+    def set_mode(self, mode: str, *, by_avoidance: bool = False) -> None:
+        """Change flight mode, refusing what the flight stack would refuse. AVOID_ADSB is
+        entered only by the vehicle's ADS-B avoidance (`by_avoidance`)."""
+        avoid = mode == "AVOID_ADSB" and by_avoidance and self.flavor == "ardupilot"
+        if (mode not in FLOWN_MODES and not avoid) or (mode == "TAKEOFF" and self.flavor != "px4"):
             raise CommandRefused(f"Mode {mode} not supported by the sim", 3)
         if mode == self.mode:
             return
@@ -394,6 +397,7 @@ class Autopilot:
             self._guided = (self.kin.e_m, self.kin.n_m, self.default_takeoff_alt_m())
         elif mode != "GUIDED":
             self._guided = None
+        self._escape = None
         self._text(SEV_INFO, f"Mode {mode}")
 
     def _starts_with_takeoff(self) -> bool:
@@ -427,6 +431,18 @@ class Autopilot:
         self.nav_index_none = False
         self.events.append(("current", self.current_seq))
         self._text(SEV_INFO, f"Mission: {self.current_seq} started")
+
+    def escape(self, direction: tuple[float, float, float], duration_s: float) -> None:
+        """In AVOID_ADSB: fly along a unit ENU direction for duration_s at the mission speed
+        (horizontally) and the climb or descent rate (vertically); renewed by each call."""
+        if self.mode != "AVOID_ADSB":
+            return
+        lim = replace(self.limits(), speed_m_s=self._cruise())
+        de, dn, du = direction
+        vz = lim.climb_m_s if du > 0 else lim.descent_m_s
+        self._escape = (self.kin.e_m + de * lim.speed_m_s * duration_s,
+                        self.kin.n_m + dn * lim.speed_m_s * duration_s,
+                        max(0.5, self.kin.u_m + du * vz * duration_s))
 
     def change_speed(self, speed_type: int, speed_m_s: float) -> None:
         """DO_CHANGE_SPEED: 0/1 horizontal (airspeed read as ground speed), 2 climb, 3 descent."""
@@ -524,6 +540,8 @@ class Autopilot:
             self._rtl(dt, lim)
         elif self.mode == "LAND":
             self._land_here(dt, lim)
+        elif self.mode == "AVOID_ADSB" and self._escape is not None:
+            self.kin = kin.step_toward(self.kin, self._escape, lim, dt)
         else:
             self._hover(dt, lim)
         self._after_motion()

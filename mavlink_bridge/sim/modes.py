@@ -25,6 +25,7 @@ COPTER_MODES: dict[str, int] = {
     "POSHOLD": 16,
     "BRAKE": 17,
     "THROW": 18,
+    "AVOID_ADSB": 19,  # entered only by ADS-B avoidance (mavlink_bridge.sim.avoidance)
     "SMART_RTL": 21,
 }
 COPTER_MODE_NAMES = {v: k for k, v in COPTER_MODES.items()}

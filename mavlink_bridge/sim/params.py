@@ -53,6 +53,22 @@ SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("ADSB_LIST_ALT", PARAM_INT16, 0, 0, 32767, "ADS-B traffic altitude band, m (0: all)"),
     ParamSpec("ADSB_ICAO_ID", PARAM_INT32, 0, -1, 16777215, "own ICAO address (ADS-B OUT)"),
     ParamSpec("ADSB_EMIT_TYPE", PARAM_INT8, 14, 0, 19, "emitter type: 14 = UAV"),
+    # ADS-B avoidance (AP_Avoidance, mavlink_bridge.sim.avoidance); ArduCopter's defaults.
+    ParamSpec("AVD_ENABLE", PARAM_INT8, 0, 0, 1, "1: avoid ADS-B traffic (needs ADSB_TYPE=1)"),
+    ParamSpec("AVD_F_ACTION", PARAM_INT8, 1, 0, 6,
+              "on a collision threat: 0 none, 1 report, 2 climb/descend, 3 move horizontally, "
+              "4 move perpendicularly, 5 RTL, 6 hover"),
+    ParamSpec("AVD_W_ACTION", PARAM_INT8, 1, 0, 1, "on a warning: 0 none, 1 report"),
+    ParamSpec("AVD_F_RCVRY", PARAM_INT8, 2, 0, 3,
+              "after a threat: 0 stay, 1 previous mode, 2 RTL, 3 AUTO if it was, else LOITER"),
+    ParamSpec("AVD_OBS_MAX", PARAM_INT8, 20, 1, 127, "obstacles tracked at most"),
+    ParamSpec("AVD_W_TIME", PARAM_INT16, 30, 0, 255, "warning horizon, s"),
+    ParamSpec("AVD_F_TIME", PARAM_INT16, 30, 0, 255, "threat horizon, s"),
+    ParamSpec("AVD_W_DIST_XY", PARAM_INT32, 300, 0, 100000, "warned closest approach, horiz., m"),
+    ParamSpec("AVD_F_DIST_XY", PARAM_INT32, 100, 0, 100000, "threat closest approach, horiz., m"),
+    ParamSpec("AVD_W_DIST_Z", PARAM_INT32, 300, 0, 100000, "warning closest approach, vertical, m"),
+    ParamSpec("AVD_F_DIST_Z", PARAM_INT32, 100, 0, 100000, "threat closest approach, vertical, m"),
+    ParamSpec("AVD_F_ALT_MIN", PARAM_INT32, 0, 0, 100000, "only report below, m AMSL (0: off)"),
     ParamSpec("SIM_SPEEDUP", PARAM_REAL32, 1, 0.01, 1000, "simulation speed-up"),
 )
 

@@ -20,16 +20,21 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from pymavlink.dialects.v20.ardupilotmega import (
+    MAV_COLLISION_SRC_ADSB,
+    MAV_COLLISION_THREAT_LEVEL_HIGH,
     MAV_MISSION_TYPE_MISSION,
 )
 
 from mavlink_bridge.geo import Origin
+from mavlink_bridge.sim import avoidance
 from mavlink_bridge.sim.adsb_in import Traffic, TrafficList
 from mavlink_bridge.sim.autopilot import (
     ACTIVE,
     FORCE_MAGIC,
+    IN_AIR,
     Autopilot,
     CommandRefused,
     SimState,
@@ -57,6 +62,7 @@ DEFAULT_HOME = (-35.363261, 149.165230, 584.0)
 
 M = mavlink2  # constants
 TICK_S = 0.02  # wall-clock step of the simulation loop
+AVOID_PERIOD_S = 0.1  # ADS-B avoidance runs at 10 Hz (wall), as ArduCopter schedules it
 
 # MAVFTP opcodes and errors (mavlink FTP protocol) for the graceful refusal.
 _FTP_ACK, _FTP_NAK = 128, 129
@@ -130,6 +136,8 @@ class SimVehicle:
         self.received: Counter[str] = Counter()  # message types seen, for tests and logs
         self.commands: Counter[int] = Counter()  # COMMAND_LONG/INT ids seen
         self.adsb_in = TrafficList(self.params)  # ADSB_VEHICLE as ArduPilot's AP_ADSB keeps it
+        self.avoidance = avoidance.Avoidance()  # AP_Avoidance over that list (AVD_ENABLE=1)
+        self._avoid_at = -math.inf
         self._mav = mavlink2.MAVLink(self, srcSystem=system_id, srcComponent=component_id)
         self._send_lock = threading.Lock()
         self._transport: Transport = open_transport(listen)
@@ -265,6 +273,7 @@ class SimVehicle:
                     next_tick = now + self.tick_s
                     with self._state_lock:
                         self.autopilot.step(dt * self.speedup)
+                        self._avoid(now)
                         self._snapshot = self.autopilot.snapshot()
                         self._drain_events()
                     peers = self._transport.peer_count
@@ -546,6 +555,46 @@ class SimVehicle:
     def _on_adsb_vehicle(self, msg: MAVLink_message) -> None:
         s = self._snapshot
         self.adsb_in.consider(msg, s.lat_deg, s.lon_deg, time.monotonic(), s.alt_m)
+
+    def _avoid(self, now: float) -> None:
+        """AP_Avoidance at AVOID_PERIOD_S: rate the traffic, take or leave AVOID_ADSB, escape,
+        and tell the ground stations (COLLISION) about the most serious threat."""
+        p, ap = self.params, self.autopilot
+        if (self.flavor != "ardupilot" or int(p.get("AVD_ENABLE")) != 1
+                or int(p.get("ADSB_TYPE")) != 1 or now - self._avoid_at < AVOID_PERIOD_S):
+            return
+        self._avoid_at = now
+        if not ap.armed or ap.landed_state != IN_AIR:
+            return  # ArduCopter takes no action on the ground
+        k = ap.kin
+        obstacles = avoidance.obstacles_from_traffic(self.adsb_in.current(now), ap.home, now,
+                                                     self.speedup)
+        lim = avoidance.Limits.from_params(p)
+        d = self.avoidance.update(ap.t_s, ap.mode, ap.home.alt_m + k.u_m,
+                                  np.array([k.e_m, k.n_m, k.u_m]),
+                                  np.array([k.ve_m_s, k.vn_m_s, k.vz_m_s]), obstacles, lim)
+        for mode in (d.recover_to, d.enter_mode):
+            if mode is not None:
+                self._avoidance_mode(mode)
+        if d.escape_dir is not None:
+            de, dn, du = (float(x) for x in d.escape_dir)
+            ap.escape((de, dn, du), avoidance.ESCAPE_S)
+        if d.notify is not None:
+            t = d.notify
+            action = lim.fail_action if t.level == MAV_COLLISION_THREAT_LEVEL_HIGH else 1
+            self._send(self._mav.collision_encode(
+                MAV_COLLISION_SRC_ADSB, t.icao, action, t.level, t.time_to_closest_s,
+                t.closest_z_m, t.closest_xy_m))
+
+    def _avoidance_mode(self, mode: str) -> None:
+        """Switch for the avoidance, else RTL, else LAND (ArduCopter's
+        set_mode_else_try_RTL_else_LAND)."""
+        for m in (mode, "RTL", "LAND"):
+            try:
+                self.autopilot.set_mode(m, by_avoidance=True)
+                return
+            except CommandRefused:
+                continue
 
     # ---- parameters ---------------------------------------------------------------------
 
