@@ -27,7 +27,7 @@ from pymavlink.dialects.v20.ardupilotmega import (
     ADSB_FLAGS_VERTICAL_VELOCITY_VALID,
 )
 
-from adsb.types import Aircraft
+from adsb.types import UAV_CATEGORY, Aircraft
 from adsb.units import M_PER_FT, MPS_PER_FPM, MPS_PER_KT
 
 if TYPE_CHECKING:
@@ -48,7 +48,7 @@ _EMITTER = {
     0xB2: mav2.ADSB_EMITTER_TYPE_LIGHTER_AIR,
     0xB3: mav2.ADSB_EMITTER_TYPE_PARACHUTE,
     0xB4: mav2.ADSB_EMITTER_TYPE_ULTRA_LIGHT,
-    0xB6: mav2.ADSB_EMITTER_TYPE_UAV,
+    UAV_CATEGORY: mav2.ADSB_EMITTER_TYPE_UAV,  # 0xB6
     0xB7: mav2.ADSB_EMITTER_TYPE_SPACE,
     0xC1: mav2.ADSB_EMITTER_TYPE_EMERGENCY_SURFACE,
     0xC2: mav2.ADSB_EMITTER_TYPE_SERVICE_SURFACE,

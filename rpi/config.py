@@ -119,6 +119,7 @@ class OwnshipConfig:
     host: str = "127.0.0.1"
     port: int = 30012
     df: int = 18  # DF18 CF=0: a non-transponder device, which a UAV is
+    emitter: str = "B6"  # DO-260B emitter category (set A-D, code 0-7): B6 is a UAV
     latency_s: float = 1.0  # stdout I/Q: frames go out this long after their scheduled time
 
 
@@ -452,8 +453,12 @@ def parse_config(doc: dict[str, Any], base: Path | None = None) -> BridgeConfig:
         host=s.string("host", OwnshipConfig.host),
         port=s.port("port", OwnshipConfig.port),
         df=s.integer("df", OwnshipConfig.df, 17, 18),
+        emitter=s.string("emitter", OwnshipConfig.emitter),
         latency_s=s.number("latency_s", OwnshipConfig.latency_s, 0.05, 10.0),
     )
+    if not re.match(r"^[A-D][0-7]$", ownship.emitter):
+        errors.append("ownship.emitter: a DO-260B emitter category, set A-D and code 0-7 "
+                      f"(B6 is a UAV), got {ownship.emitter!r}")
     if sink in ("iq-file", "avr-file") and ownship.path is None:
         errors.append(f"ownship.path: required when ownship.sink is \"{sink}\"")
     if sink in ("tcp-avr", "tcp-beast") and ownship.port == 0:
@@ -485,6 +490,7 @@ def parse_config(doc: dict[str, Any], base: Path | None = None) -> BridgeConfig:
         margin_v_m=t.number("margin_v_m", TrafficPolicy.margin_v_m, 0, 10_000),
         near_m=t.number("near_m", TrafficPolicy.near_m, 0, 1_000_000),
         stale_s=t.number("stale_s", TrafficPolicy.stale_s, positive=True),
+        uav_obstacles=t.boolean("uav_obstacles", TrafficPolicy.uav_obstacles),
     )
     t.finish()
 

@@ -18,6 +18,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from adsb.encode.config import EncoderConfig
 from adsb.encode.iqfile import IQWriter
 from adsb.encode.ppm import to_bytes
 from adsb.encode.schedule import ScheduledFrame, schedule
@@ -167,7 +168,8 @@ class OwnshipOut:
     def _frames(self) -> Iterator[ScheduledFrame]:
         """Scheduled frames; a state the encoder refuses is reported and skipped, not fatal."""
         states = self._checked(iter(self._states))
-        for f in schedule(states, self.rng, df=self.cfg.df):
+        config = EncoderConfig(emitter_set=self.cfg.emitter[0])
+        for f in schedule(states, self.rng, df=self.cfg.df, config=config):
             self.stats.frames += 1
             yield f
 

@@ -441,7 +441,8 @@ class Service:
                 # On a shared simulated channel every transmitter keeps the one clock.
                 ship_t = self._clock() if self._clock is not None else t
                 self.ownship.update(ownstate_from_global_position(
-                    msg, self.cfg.ownship.icao, self.cfg.ownship.callsign, ship_t))
+                    msg, self.cfg.ownship.icao, self.cfg.ownship.callsign, ship_t,
+                    category=int(self.cfg.ownship.emitter[1])))
                 lla = [msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0]
                 self.vehicle_m = geodetic_to_enu(lla, self.origin)[0]
                 if self.started:

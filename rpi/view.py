@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adsb.types import Aircraft
+from adsb.types import UAV_CATEGORY, Aircraft
 from adsb.units import M_PER_FT, MPS_PER_FPM, MPS_PER_KT
 from mavlink_bridge.geo import Origin, geodetic_to_enu
 from planner.airspace import Airspace, aec_counts, counts_from_mapping
@@ -29,6 +29,10 @@ class TrafficPolicy:
     margin_v_m: float = 15.0
     near_m: float = 2000.0
     stale_s: float = 60.0
+    # False: aircraft that say they are UAVs (emitter category B6) are no sudden obstacles;
+    # they count per cell (SSP's k2 term) and the autopilot's own ADS-B avoidance keeps
+    # clear of them (a fleet's set-up). Unknown categories stay obstacles.
+    uav_obstacles: bool = True
 
 
 def aircraft_alt_m(ac: Aircraft) -> float | None:
@@ -92,6 +96,8 @@ def traffic_obstacles(aircraft: Iterable[Aircraft], origin: Origin, airspace: Ai
     out: dict[int, Box] = {}
     for ac in aircraft:
         if own_icao is not None and ac.icao == own_icao:
+            continue
+        if not policy.uav_obstacles and ac.category == UAV_CATEGORY:
             continue
         fix_s = ac.last_pos_s if ac.last_pos_s is not None else ac.last_seen_s
         if now_s - fix_s > policy.stale_s:

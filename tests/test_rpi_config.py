@@ -90,6 +90,8 @@ def test_minimal_config_takes_defaults():
         ({"ownship": {"icao": "1234567"}}, "ownship.icao"),
         ({"ownship": {"callsign": "uav_1"}}, "ownship.callsign"),
         ({"ownship": {"sink": "antenna"}}, "ownship.sink"),
+        ({"ownship": {"emitter": "B8"}}, "ownship.emitter"),
+        ({"traffic": {"uav_obstacles": "no"}}, "traffic.uav_obstacles"),
         ({"ownship": {"sink": "stdout", "latency_s": 0.0}}, "ownship.latency_s"),
         ({"mission": {"goal_m": [750, 900, 400]}}, "mission.goal_m"),
         ({"mission": {"end": "crash"}}, "mission.end"),

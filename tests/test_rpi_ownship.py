@@ -54,6 +54,7 @@ def test_iq_file_sink_is_heard_by_our_decoder(tmp_path):
 
 
 def test_iq_file_sink_is_sample_continuous_from_the_first_state(tmp_path):
+    from adsb.encode.config import EncoderConfig
     from adsb.encode.schedule import schedule
 
     path = tmp_path / "own.cs8"
@@ -63,7 +64,9 @@ def test_iq_file_sink_is_sample_continuous_from_the_first_state(tmp_path):
                                    rate_hz=rate), np.random.default_rng(2)).start()
     _feed(out, states)  # as fast as they come: the file is written as fast as it can be
     out.stop()
-    sent = list(schedule(states, np.random.default_rng(2), df=18))  # the same schedule
+    # The same schedule: the ownship's emitter category set (B, a UAV) in its identification.
+    config = EncoderConfig(emitter_set=OwnshipConfig().emitter[0])
+    sent = list(schedule(states, np.random.default_rng(2), df=18, config=config))
     n = path.stat().st_size // 2
     t0 = states[0].t_s - 1e-3  # sample 0, just before the first state
     # Every sample from there to the end of the last burst: the file is continuous in time.
@@ -160,3 +163,20 @@ def test_avr_network_feed_drives_the_service_traffic_table(tmp_path):
         svc.stop()
         run.join(timeout=10)
         feeder.stop()
+
+
+def test_identification_says_uav_by_default_and_the_configured_category_otherwise():
+    from dataclasses import replace
+
+    def category(cfg: OwnshipConfig, code: int) -> tuple[int, int]:
+        got: list = []
+        out = OwnshipOut(cfg, np.random.default_rng(4), on_frame=got.append).start()
+        _feed(out, [replace(s, category=code) for s in _states(40, 0.25)])
+        out.stop()
+        msgs = [pyModeS.decode(f.data.hex()) for f in got]
+        idents = [m for m in msgs if 1 <= m.get("typecode", 0) <= 4]
+        assert idents, "no identification frame in 10 s"
+        return idents[0]["typecode"], idents[0]["category"]
+
+    assert category(OwnshipConfig(icao=ICAO, sink="none"), 6) == (3, 6)  # TC 3 = set B: B6
+    assert category(OwnshipConfig(icao=ICAO, sink="none", emitter="A1"), 1) == (4, 1)

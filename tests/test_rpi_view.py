@@ -9,7 +9,7 @@ import pymap3d
 import pytest
 from helpers import ORIGIN
 
-from adsb.types import Aircraft
+from adsb.types import UAV_CATEGORY, Aircraft
 from planner.airspace import Airspace
 from planner.geometry import Box
 from rpi.broadcast import BroadcastError, encode_broadcast, parse_broadcast
@@ -97,6 +97,20 @@ def test_aircraft_safety_box_is_swept_along_its_velocity():
     # From the fix (t=100) to now + lookahead (t=112): 12 s * 50 m/s = 600 m east.
     np.testing.assert_allclose(b.min_m, (380, 480, 90), atol=0.5)
     np.testing.assert_allclose(b.max_m, (1000, 520, 110), atol=0.5)  # clipped at the east edge
+
+
+def test_uav_traffic_is_no_obstacle_when_the_policy_leaves_it_to_the_autopilot():
+    uav = _aircraft(7, 200, 800, 60)
+    uav.category = UAV_CATEGORY
+    unknown = _aircraft(8, 300, 800, 60)  # no category heard yet: still an obstacle
+    plane = _aircraft(9, 400, 800, 60)
+    plane.category = 0xA1
+    both = [uav, unknown, plane]
+    assert set(traffic_obstacles(both, ORIGIN, AIRSPACE, 100.0, TrafficPolicy())) == {7, 8, 9}
+    fleet = TrafficPolicy(uav_obstacles=False)
+    assert set(traffic_obstacles(both, ORIGIN, AIRSPACE, 100.0, fleet)) == {8, 9}
+    # It still counts in its cell.
+    assert uav_counts(both, ORIGIN, AIRSPACE).sum() == 3
 
 
 def test_far_stale_own_and_positionless_aircraft_are_not_obstacles():

@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Protocol, TextIO
 
 import numpy as np
 
-from adsb.types import OwnState
+from adsb.types import UAV_EMITTER, OwnState
 from adsb.units import M_PER_FT, MPS_PER_FPM, MPS_PER_KT
 
 if TYPE_CHECKING:
@@ -27,7 +27,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-UAV_EMITTER = ("B", 6)  # DO-260B emitter category B6: unmanned aerial vehicle
 DEFAULT_ICAO = 0xA0B1C2  # a placeholder; use the aircraft's assigned address in practice
 
 
