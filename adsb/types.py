@@ -29,16 +29,9 @@ class OwnState:
     emergency: int | None = None  # TC 28 emergency state 0..6; None: derived from squawk
 
 
-EMITTER_SETS = "ABCD"  # DO-260B emitter category sets (identification TC 4, 3, 2, 1)
 UAV_EMITTER = ("B", 6)  # DO-260B emitter category B6: unmanned aerial vehicle
-
-
-def category_code(emitter_set: str, code: int) -> int:
-    """A category as a traffic table keeps it (readsb style, 0xA0..0xD7): set A-D and code."""
-    return (0xA + EMITTER_SETS.index(emitter_set)) << 4 | code
-
-
-UAV_CATEGORY = category_code(*UAV_EMITTER)  # 0xB6
+# The same as a traffic table keeps it (readsb's byte, whose hex is the name: 0xB6 is "B6").
+UAV_CATEGORY = int(f"{UAV_EMITTER[0]}{UAV_EMITTER[1]}", 16)
 
 
 @dataclass(frozen=True)
