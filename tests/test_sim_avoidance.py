@@ -38,6 +38,7 @@ from mavlink_bridge.sim.avoidance import (
     Avoidance,
     Limits,
     Obstacle,
+    Obstacles,
     closest_approach_m,
     escape_direction,
     rate,
@@ -112,7 +113,7 @@ def test_escape_directions():
 
 
 def step(av: Avoidance, t: float, mode: str, obstacles, lim: Limits):
-    return av.update(t, mode, 100.0, ZERO, np.array([5.0, 0, 0]), obstacles, lim)
+    return av.update(t, mode, 100.0, ZERO, np.array([5.0, 0, 0]), Obstacles.of(obstacles), lim)
 
 
 def test_the_mode_it_takes_and_gives_back():

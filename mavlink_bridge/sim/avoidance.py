@@ -98,6 +98,32 @@ class Obstacle:
 
 
 @dataclass(frozen=True)
+class Obstacles:
+    """The traffic list as arrays, one row per aircraft (what an update rates at once)."""
+
+    icao: np.ndarray  # (N,) int
+    pos_m: np.ndarray  # (N, 3) ENU, carried forward by the velocity over age_s
+    vel_m_s: np.ndarray  # (N, 3)
+    age_s: np.ndarray  # (N,)
+
+    def __len__(self) -> int:
+        return len(self.icao)
+
+    @classmethod
+    def of(cls, obstacles: list[Obstacle]) -> Obstacles:
+        return cls(np.array([o.icao for o in obstacles], int),
+                   np.array([o.pos_m for o in obstacles], float).reshape(-1, 3),
+                   np.array([o.vel_m_s for o in obstacles], float).reshape(-1, 3),
+                   np.array([o.age_s for o in obstacles], float))
+
+    def row(self, i: int) -> Obstacle:
+        return Obstacle(int(self.icao[i]), self.pos_m[i], self.vel_m_s[i], float(self.age_s[i]))
+
+    def take(self, idx: np.ndarray) -> Obstacles:
+        return Obstacles(self.icao[idx], self.pos_m[idx], self.vel_m_s[idx], self.age_s[idx])
+
+
+@dataclass(frozen=True)
 class Threat:
     """An obstacle rated: its level and its closest approach over the fail horizon."""
 
@@ -113,40 +139,67 @@ def closest_approach_m(rel_pos_m: np.ndarray, rel_vel_m_s: np.ndarray, horizon_s
     """(least |rel_pos + rel_vel t| for t in [0, horizon_s], the t where it is least): how
     close an obstacle at rel_pos (from us), closing at rel_vel, comes within the horizon. Works
     on any number of axes (2 for horizontal, 1 for vertical)."""
-    p = np.asarray(rel_pos_m, dtype=float)
-    v = np.asarray(rel_vel_m_s, dtype=float)
-    vv = float(v @ v)
-    t = 0.0 if vv < 1e-12 else min(max(-float(p @ v) / vv, 0.0), max(horizon_s, 0.0))
-    return float(np.linalg.norm(p + v * t)), t
+    d, t = _closest(np.asarray(rel_pos_m, float)[None], np.asarray(rel_vel_m_s, float)[None],
+                    np.array([float(horizon_s)]))
+    return float(d[0]), float(t[0])
+
+
+def _closest(p: np.ndarray, v: np.ndarray, horizon_s: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray]:
+    """closest_approach_m for N obstacles at once: p, v (N, axes), horizon_s (N,)."""
+    vv = np.einsum("ij,ij->i", v, v)
+    pv = np.einsum("ij,ij->i", p, v)
+    t = np.where(vv > 1e-12, -pv / np.maximum(vv, 1e-12), 0.0)
+    t = np.clip(t, 0.0, np.maximum(horizon_s, 0.0))
+    return np.linalg.norm(p + v * t[:, None], axis=1), t
+
+
+@dataclass(frozen=True)
+class Ratings:
+    """rate_all's answer: per obstacle, its level and closest approach over the fail horizon."""
+
+    level: np.ndarray  # (N,) MAV_COLLISION_THREAT_LEVEL_*
+    closest_xy_m: np.ndarray
+    closest_z_m: np.ndarray
+    time_to_closest_s: np.ndarray
+
+    def threat(self, icao: int, i: int) -> Threat:
+        return Threat(icao, int(self.level[i]), float(self.closest_xy_m[i]),
+                      float(self.closest_z_m[i]), float(self.time_to_closest_s[i]))
+
+    def most_serious(self) -> int | None:
+        """Index of the highest level, among equals the soonest closest approach; None if
+        every level is NONE."""
+        live = np.flatnonzero(self.level != MAV_COLLISION_THREAT_LEVEL_NONE)
+        if not len(live):
+            return None
+        return int(live[np.lexsort((self.time_to_closest_s[live], -self.level[live]))[0]])
+
+
+def rate_all(own_pos_m: np.ndarray, own_vel_m_s: np.ndarray, obs: Obstacles, lim: Limits
+             ) -> Ratings:
+    """The threat level of every obstacle (AP_Avoidance::update_threat_level, with the changes
+    the module docstring gives), all at once."""
+    rel_p = obs.pos_m - own_pos_m
+    rel_v = obs.vel_m_s - own_vel_m_s
+
+    def near(horizon_s: float, xy_m: float, z_m: float
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        dxy, t = _closest(rel_p[:, :2], rel_v[:, :2], horizon_s + obs.age_s)
+        dz, _ = _closest(rel_p[:, 2:], rel_v[:, 2:], horizon_s + obs.age_s)
+        return (dxy < xy_m) & (dz < z_m), dxy, dz, t
+
+    high, dxy, dz, t = near(lim.fail_time_s, lim.fail_xy_m, lim.fail_z_m)
+    low = near(lim.warn_time_s, lim.warn_xy_m, lim.warn_z_m)[0]
+    level = np.where(high, MAV_COLLISION_THREAT_LEVEL_HIGH,
+                     np.where(low, MAV_COLLISION_THREAT_LEVEL_LOW, MAV_COLLISION_THREAT_LEVEL_NONE))
+    level[obs.age_s > STALE_S] = MAV_COLLISION_THREAT_LEVEL_NONE
+    return Ratings(level, dxy, dz, t)
 
 
 def rate(own_pos_m: np.ndarray, own_vel_m_s: np.ndarray, ob: Obstacle, lim: Limits) -> Threat:
-    """The threat level of one obstacle (AP_Avoidance::update_threat_level, with the changes
-    the module docstring gives)."""
-    rel_p = ob.pos_m - own_pos_m
-    rel_v = ob.vel_m_s - own_vel_m_s
-
-    def near(horizon_s: float, xy_m: float, z_m: float) -> tuple[bool, float, float, float]:
-        h = horizon_s + ob.age_s
-        dxy, t = closest_approach_m(rel_p[:2], rel_v[:2], h)
-        dz, _ = closest_approach_m(rel_p[2:], rel_v[2:], h)
-        return dxy < xy_m and dz < z_m, dxy, dz, t
-
-    high, dxy, dz, t = near(lim.fail_time_s, lim.fail_xy_m, lim.fail_z_m)
-    level = MAV_COLLISION_THREAT_LEVEL_HIGH
-    if not high:
-        level = (MAV_COLLISION_THREAT_LEVEL_LOW if near(lim.warn_time_s, lim.warn_xy_m,
-                                                        lim.warn_z_m)[0]
-                 else MAV_COLLISION_THREAT_LEVEL_NONE)
-    if ob.age_s > STALE_S:
-        level = MAV_COLLISION_THREAT_LEVEL_NONE
-    return Threat(ob.icao, level, dxy, dz, t)
-
-
-def most_serious(threats: list[Threat]) -> Threat | None:
-    """The highest level; among equals, the one that comes closest soonest."""
-    live = [t for t in threats if t.level != MAV_COLLISION_THREAT_LEVEL_NONE]
-    return min(live, key=lambda t: (-t.level, t.time_to_closest_s)) if live else None
+    """The threat level of one obstacle (rate_all of one)."""
+    return rate_all(own_pos_m, own_vel_m_s, Obstacles.of([ob]), lim).threat(ob.icao, 0)
 
 
 def escape_direction(own_pos_m: np.ndarray, ob: Obstacle, action: int) -> np.ndarray | None:
@@ -196,10 +249,15 @@ class Avoidance:
         self.last: Threat | None = None
 
     def update(self, now_s: float, mode: str, alt_amsl_m: float, own_pos_m: np.ndarray,
-               own_vel_m_s: np.ndarray, obstacles: list[Obstacle], lim: Limits) -> Decision:
-        threats = [rate(own_pos_m, own_vel_m_s, ob, lim)
-                   for ob in sorted(obstacles, key=lambda o: o.age_s)[:lim.obstacles_max]]
-        worst = most_serious(threats)
+               own_vel_m_s: np.ndarray, obstacles: Obstacles, lim: Limits) -> Decision:
+        # AVD_OBS_MAX: the newest reports are the ones tracked.
+        tracked = obstacles
+        if len(obstacles) > lim.obstacles_max:
+            tracked = obstacles.take(np.argsort(obstacles.age_s, kind="stable")
+                                     [:lim.obstacles_max])
+        ratings = rate_all(own_pos_m, own_vel_m_s, tracked, lim) if len(tracked) else None
+        i = ratings.most_serious() if ratings is not None else None
+        worst = None if i is None or ratings is None else ratings.threat(int(tracked.icao[i]), i)
         self.last = worst
         new = worst.level if worst is not None else MAV_COLLISION_THREAT_LEVEL_NONE
         action = lim.fail_action
@@ -216,8 +274,8 @@ class Avoidance:
         if (self.level == MAV_COLLISION_THREAT_LEVEL_HIGH and worst is not None
                 and self.took_mode == "AVOID_ADSB" and action in ESCAPE_ACTIONS
                 and (enter or mode) == "AVOID_ADSB"):
-            ob = next(o for o in obstacles if o.icao == worst.icao)
-            escape = escape_direction(own_pos_m, ob, action)
+            assert i is not None  # worst is row i
+            escape = escape_direction(own_pos_m, tracked.row(i), action)
         notify = None
         if worst is not None and now_s - self._notified_s >= NOTIFY_S:
             notify, self._notified_s = worst, now_s
@@ -245,19 +303,16 @@ class Avoidance:
 
 
 def obstacles_from_traffic(traffic: Mapping[int, Traffic], origin: Origin, now_s: float,
-                           speedup: float = 1.0) -> list[Obstacle]:
+                           speedup: float = 1.0) -> Obstacles:
     """The traffic list's aircraft as obstacles in ENU metres from origin (the vehicle's home),
     each carried forward by its velocity over the age of its report (wall seconds since it
     was received, plus its tslc, in sim seconds)."""
-    if not traffic:
-        return []
-    items = list(traffic.values())
-    enu = geodetic_to_enu([[t.lat_deg, t.lon_deg, t.altitude_m] for t in items], origin)
-    out = []
-    for t, p in zip(items, enu, strict=True):
-        trk = math.radians(t.heading_deg)
-        v = np.array([t.hor_velocity_m_s * math.sin(trk), t.hor_velocity_m_s * math.cos(trk),
-                      t.ver_velocity_m_s])
-        age_s = max(0.0, now_s - t.received_s) * speedup
-        out.append(Obstacle(t.icao, p + v * age_s, v, age_s))
-    return out
+    rows = np.array([(t.lat_deg, t.lon_deg, t.altitude_m, t.heading_deg, t.hor_velocity_m_s,
+                      t.ver_velocity_m_s, t.received_s) for t in traffic.values()],
+                    float).reshape(-1, 7)
+    icao = np.fromiter(traffic.keys(), int, len(traffic))
+    trk = np.radians(rows[:, 3])
+    vel = np.column_stack([rows[:, 4] * np.sin(trk), rows[:, 4] * np.cos(trk), rows[:, 5]])
+    age = np.maximum(0.0, now_s - rows[:, 6]) * speedup
+    pos = geodetic_to_enu(rows[:, :3], origin) if len(rows) else np.zeros((0, 3))
+    return Obstacles(icao, pos + vel * age[:, None], vel, age)

@@ -98,6 +98,7 @@ class SimVehicle:
         rates_hz: dict[str, float] | None = None,
         ready_after_s: float = DEFAULT_READY_AFTER_S,
         tick_s: float = TICK_S,
+        avoid_period_s: float = AVOID_PERIOD_S,
     ) -> None:
         if not math.isfinite(speedup) or not 0.01 <= speedup <= 1000:
             raise ValueError(f"speedup={speedup!r}: must be within 0.01..1000")
@@ -110,6 +111,9 @@ class SimVehicle:
         if not (math.isfinite(tick_s) and 0.001 <= tick_s <= 1.0):
             raise ValueError(f"tick_s={tick_s!r}: must be within 0.001..1")
         self.tick_s = float(tick_s)  # wall seconds between simulation steps (TICK_S default)
+        if not (math.isfinite(avoid_period_s) and 0.01 <= avoid_period_s <= 5.0):
+            raise ValueError(f"avoid_period_s={avoid_period_s!r}: must be within 0.01..5")
+        self.avoid_period_s = float(avoid_period_s)  # wall seconds between avoidance updates
         home = Origin(home_lat_deg, home_lon_deg, home_alt_m)  # validates the numbers
         self.listen = listen
         self.system_id = system_id
@@ -557,11 +561,11 @@ class SimVehicle:
         self.adsb_in.consider(msg, s.lat_deg, s.lon_deg, time.monotonic(), s.alt_m)
 
     def _avoid(self, now: float) -> None:
-        """AP_Avoidance at AVOID_PERIOD_S: rate the traffic, take or leave AVOID_ADSB, escape,
+        """AP_Avoidance every avoid_period_s: rate the traffic, take or leave AVOID_ADSB, escape,
         and tell the ground stations (COLLISION) about the most serious threat."""
         p, ap = self.params, self.autopilot
         if (self.flavor != "ardupilot" or int(p.get("AVD_ENABLE")) != 1
-                or int(p.get("ADSB_TYPE")) != 1 or now - self._avoid_at < AVOID_PERIOD_S):
+                or int(p.get("ADSB_TYPE")) != 1 or now - self._avoid_at < self.avoid_period_s):
             return
         self._avoid_at = now
         if not ap.armed or ap.landed_state != IN_AIR:
