@@ -29,6 +29,7 @@ from pymavlink.dialects.v20.ardupilotmega import (
 
 from adsb.types import UAV_CATEGORY, Aircraft
 from adsb.units import M_PER_FT, MPS_PER_FPM, MPS_PER_KT
+from mavlink_bridge.geo import ground_distance_m
 
 if TYPE_CHECKING:
     from mavlink_bridge.link import MavLink
@@ -175,12 +176,20 @@ class AdsbForwarder:
 
     An aircraft is due again `tick_margin_s` before 1/rate_hz has passed, so calling
     tick(aircraft, now_s) at least every `tick_margin_s` keeps every aircraft at >= rate_hz.
+    With `radius_m`, only aircraft within that ground distance of `own_position` (lat, lon in
+    degrees, when known) go out, as ADSB_LIST_RADIUS would keep them at the autopilot: on a
+    busy sky that is what a 57600-baud telemetry radio has room for.
     """
 
     def __init__(self, link: MavLink | None, own_icao: int | None, *, rate_hz: float = 1.0,
-                 stale_s: float = STALE_S, tick_margin_s: float = 0.2) -> None:
+                 stale_s: float = STALE_S, tick_margin_s: float = 0.2,
+                 radius_m: float | None = None) -> None:
         if rate_hz <= 0:
             raise ValueError(f"rate_hz={rate_hz!r}: must be positive")
+        if radius_m is not None and not (math.isfinite(radius_m) and radius_m > 0):
+            raise ValueError(f"radius_m={radius_m!r}: must be a positive number of metres")
+        self.radius_m = radius_m
+        self.own_position: tuple[float, float] | None = None
         self.link = link
         self.own_icao = own_icao
         self.period_s = 1.0 / rate_hz
@@ -197,6 +206,8 @@ class AdsbForwarder:
             seen.add(ac.icao)
             if ac.icao == self.own_icao or is_stale(ac, now_s, self.stale_s):
                 continue
+            if not self._near(ac):
+                continue
             last = self._last_sent.get(ac.icao)
             if last is not None and now_s - last < self.resend_after_s:
                 continue
@@ -208,6 +219,12 @@ class AdsbForwarder:
         for icao in [k for k in self._last_sent if k not in seen]:
             del self._last_sent[icao]  # aircraft gone from the table: memory stays flat
         return out
+
+    def _near(self, ac: Aircraft) -> bool:
+        own = self.own_position
+        if self.radius_m is None or own is None or ac.lat_deg is None or ac.lon_deg is None:
+            return True
+        return ground_distance_m(own[0], own[1], ac.lat_deg, ac.lon_deg) <= self.radius_m
 
     def tick(self, aircraft: Iterable[Aircraft], now_s: float, *, batch: int = 16) -> int:
         """Send what is due; return how many ADSB_VEHICLE messages went out.

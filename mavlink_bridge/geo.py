@@ -42,3 +42,13 @@ def geodetic_to_enu(lla: ArrayLike, origin: Origin) -> np.ndarray:
         a[:, 0], a[:, 1], a[:, 2], origin.lat_deg, origin.lon_deg, origin.alt_m
     )
     return np.column_stack([e, n, u])
+
+
+def ground_distance_m(lat1_deg: float, lon1_deg: float, lat2_deg: float, lon2_deg: float) -> float:
+    """Great-circle distance (haversine, mean Earth radius), like ArduPilot's
+    Location::get_distance: what its ADSB_LIST_RADIUS compares."""
+    r = 6_371_008.8
+    p1, p2 = math.radians(lat1_deg), math.radians(lat2_deg)
+    dp, dl = p2 - p1, math.radians(lon2_deg - lon1_deg)
+    a = math.sin(dp / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(dl / 2) ** 2
+    return 2 * r * math.asin(min(1.0, math.sqrt(a)))

@@ -89,6 +89,7 @@ class MavlinkConfig:
     baud: int = 921600
     mission_frame: str = "relative"
     forward_adsb: bool = True
+    forward_radius_m: float = 0.0  # only traffic this near the vehicle (0: all)
     timeout_s: float = 5.0  # no heartbeat for this long: the link is down
 
 
@@ -401,6 +402,8 @@ def parse_config(doc: dict[str, Any], base: Path | None = None) -> BridgeConfig:
         baud=m.integer("baud", MavlinkConfig.baud, MIN_BAUD, MAX_BAUD),
         mission_frame=m.string("mission_frame", MavlinkConfig.mission_frame, MISSION_FRAMES),
         forward_adsb=m.boolean("forward_adsb", MavlinkConfig.forward_adsb),
+        forward_radius_m=m.number("forward_radius_m", MavlinkConfig.forward_radius_m, 0,
+                                  1_000_000),
         timeout_s=m.number("timeout_s", MavlinkConfig.timeout_s, 0.0, MAX_TIMEOUT_S,
                            positive=True),
     )

@@ -24,6 +24,7 @@ from adsb.decode.track import TrafficTable
 from adsb.encode.schedule import ScheduledFrame
 from adsb.net.http import HttpServer
 from adsb.net.server import OutputServers
+from adsb.types import Aircraft
 from mavlink_bridge.adsb_vehicle import AdsbForwarder
 from mavlink_bridge.commands import (
     CommandTimeout,
@@ -40,7 +41,7 @@ from planner.collision import path_is_clear
 from planner.geometry import Box
 from planner.params import PlannerParams
 from rpi.adsb_in import AdsbIn, AdsbInError
-from rpi.broadcast import BroadcastReceiver, parse_listen
+from rpi.broadcast import BroadcastReceiver, RelayedPicture, parse_listen
 from rpi.buildings import BuildingsError, load_obstacles
 from rpi.config import BridgeConfig, ConfigError
 from rpi.flight import (
@@ -177,6 +178,8 @@ class Service:
         self.vehicle_m: np.ndarray | None = None
         self.broadcast_boxes: dict[str, Box] = {}
         self.broadcast_counts: dict[str, int] = {}
+        # The ground station's relayed traffic (broadcast "traffic"), beside our own table.
+        self.relayed = RelayedPicture(stale_s=cfg.traffic.stale_s)
         self._flight_seen = False  # MISSION_CURRENT said ACTIVE since our start
         self._stop = threading.Event()
         self._t_start = self._mono()
@@ -290,7 +293,8 @@ class Service:
         self.readiness = ReadinessMonitor(link)
         self.missions = MissionClient(link)
         if m.forward_adsb:
-            self.forwarder = AdsbForwarder(link, self.cfg.ownship.icao)
+            self.forwarder = AdsbForwarder(link, self.cfg.ownship.icao,
+                                           radius_m=m.forward_radius_m or None)
 
     def stop(self) -> None:
         """Ask the loop to finish its current step and shut down (safe from a signal handler)."""
@@ -373,7 +377,7 @@ class Service:
         if self.forwarder is None or self.link is None or not self.link.alive:
             return
         try:
-            self.forwarder.tick(self.table.aircraft(), now)
+            self.forwarder.tick(self.traffic(), now)
         except LinkError as e:
             self.health.forward_failures += 1
             n = self.health.forward_failures
@@ -408,6 +412,7 @@ class Service:
                 self.event(f"broadcast: sudden obstacle {oid} at {list(box.min_m)} "
                            f"size {list(box.size_m)}")
             self.broadcast_counts.update(b.uav_counts)
+            self.relayed.update(b.traffic, self.now_s())
 
     def _telemetry_in(self) -> None:
         link = self.link
@@ -445,6 +450,8 @@ class Service:
                     category=int(self.cfg.ownship.emitter[1])))
                 lla = [msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0]
                 self.vehicle_m = geodetic_to_enu(lla, self.origin)[0]
+                if self.forwarder is not None:
+                    self.forwarder.own_position = (lla[0], lla[1])
                 if self.started:
                     e_m, n_m, u_m = (float(v) for v in self.vehicle_m)
                     self.record.track_m.append((t, e_m, n_m, u_m))
@@ -491,7 +498,7 @@ class Service:
 
     def sudden_obstacles(self) -> dict[str, Box]:
         """Traffic safety boxes and broadcast obstacles, by id."""
-        tr = traffic_obstacles(self.table.aircraft(), self.origin, self.airspace, self.now_s(),
+        tr = traffic_obstacles(self.traffic(), self.origin, self.airspace, self.now_s(),
                                self.cfg.traffic, self.cfg.ownship.icao)
         out = {f"{icao:06X}": b for icao, b in tr.items()}
         out.update(self.broadcast_boxes)
@@ -499,8 +506,13 @@ class Service:
 
     def counts(self) -> np.ndarray:
         """AEC_n for SSP, from our traffic and the ground station's counts."""
-        return uav_counts(self.table.aircraft(), self.origin, self.airspace,
+        return uav_counts(self.traffic(), self.origin, self.airspace,
                           self.broadcast_counts, self.cfg.ownship.icao)
+
+    def traffic(self) -> list[Aircraft]:
+        """What we know of the traffic: our own table, and the ground station's relay of what
+        it decoded where that is fresher."""
+        return self.relayed.merged(self.table.aircraft(), self.now_s())
 
     def _traffic_settled(self) -> bool:
         """Time for the first plan: after plan_after_s of listening, as with a radio; a file

@@ -88,6 +88,19 @@ def test_values_are_clipped_and_wrapped():
     assert old.tslc == 255
 
 
+def test_a_forwarding_radius_keeps_the_traffic_near_the_vehicle():
+    near = full_aircraft(icao=0x111111, lat_deg=52.2572 + 0.0025)  # 278 m north
+    far = full_aircraft(icao=0x222222, lat_deg=52.2572 + 0.0030)  # 334 m north
+    fw = AdsbForwarder(link=None, own_icao=None, radius_m=300.0)
+    # Until the vehicle's own position is known, everything goes.
+    assert {f.ICAO_address for f in fw.due([near, far], 100.0)} == {0x111111, 0x222222}
+    fw = AdsbForwarder(link=None, own_icao=None, radius_m=300.0)
+    fw.own_position = (52.2572, 3.9190)
+    assert [f.ICAO_address for f in fw.due([near, far], 100.0)] == [0x111111]
+    with pytest.raises(ValueError, match="radius_m"):
+        AdsbForwarder(link=None, own_icao=None, radius_m=-1.0)
+
+
 def test_stale_and_own_icao_are_not_sent():
     now = 100.0
     fresh = full_aircraft(icao=0x111111, last_seen_s=99.0, last_pos_s=99.0)

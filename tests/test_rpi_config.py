@@ -91,6 +91,7 @@ def test_minimal_config_takes_defaults():
         ({"ownship": {"callsign": "uav_1"}}, "ownship.callsign"),
         ({"ownship": {"sink": "antenna"}}, "ownship.sink"),
         ({"ownship": {"emitter": "B8"}}, "ownship.emitter"),
+        ({"mavlink": {"forward_radius_m": -5}}, "mavlink.forward_radius_m"),
         ({"traffic": {"uav_obstacles": "no"}}, "traffic.uav_obstacles"),
         ({"ownship": {"sink": "stdout", "latency_s": 0.0}}, "ownship.latency_s"),
         ({"mission": {"goal_m": [750, 900, 400]}}, "mission.goal_m"),

@@ -12,7 +12,13 @@ from helpers import ORIGIN
 from adsb.types import UAV_CATEGORY, Aircraft
 from planner.airspace import Airspace
 from planner.geometry import Box
-from rpi.broadcast import BroadcastError, encode_broadcast, parse_broadcast
+from rpi.broadcast import (
+    BroadcastError,
+    RelayedPicture,
+    encode_broadcast,
+    parse_broadcast,
+    relay_of,
+)
 from rpi.buildings import BuildingsError, load_obstacles
 from rpi.view import TrafficPolicy, traffic_obstacles, uav_counts
 
@@ -144,3 +150,47 @@ def test_broadcast_round_trip_and_errors():
         parse_broadcast(b'{"obstacles": [{"min": [0,0,0], "size": [0,1,1]}]}')
     with pytest.raises(BroadcastError, match="not JSON"):
         parse_broadcast(b"\xff")
+
+
+def test_relayed_traffic_round_trip_keeps_position_velocity_and_category():
+    ac = _aircraft(0xA10007, 300, 400, 60, gs_kt=9.72, track_deg=45.0, vr_fpm=100.0, t_s=98.5)
+    ac.category = UAV_CATEGORY
+    (t,) = parse_broadcast(encode_broadcast(traffic=[relay_of(ac, now_s=100.0)])).traffic
+    assert t.icao == 0xA10007 and t.category == "B6" and t.age_s == pytest.approx(1.5)
+    pic = RelayedPicture(stale_s=60.0)
+    pic.update([t], now_s=500.0)  # the receiver's own clock: only the age carries over
+    (got,) = pic.merged([], 500.0)
+    assert got.last_pos_s == pytest.approx(498.5) and got.category == UAV_CATEGORY
+    for f in ("lat_deg", "lon_deg", "gs_kt", "track_deg", "vr_fpm"):
+        assert getattr(got, f) == pytest.approx(getattr(ac, f), abs=1e-6), f
+    assert got.alt_geom_ft == pytest.approx(ac.alt_geom_ft, abs=0.05)  # sent to the cm
+    assert relay_of(Aircraft(icao=5, alt_baro_ft=100.0), 1.0) is None  # no position
+
+
+def test_relayed_picture_keeps_what_is_fresher_and_drops_the_stale():
+    pic = RelayedPicture(stale_s=10.0)
+    mine = _aircraft(1, 100, 100, 50, t_s=100.0)
+    relayed = relay_of(_aircraft(1, 120, 100, 50, t_s=95.0), now_s=100.0)
+    other = relay_of(_aircraft(2, 500, 500, 50, t_s=99.0), now_s=100.0)
+    assert relayed is not None and other is not None
+    pic.update([relayed, other], now_s=100.0)
+    out = {a.icao: a for a in pic.merged([mine], 100.0)}
+    assert out[1] is mine and out[2].pos_method == "relay"  # ours is fresher for aircraft 1
+    assert {a.icao for a in pic.merged([], 108.5)} == {2}  # aircraft 1's relay went stale
+    assert pic.merged([], 120.0) == [] and len(pic) == 0
+
+
+@pytest.mark.parametrize("doc, field", [
+    (b'{"traffic": {}}', "traffic"),
+    (b'{"traffic": [{"icao": "XYZ", "lat_deg": 1, "lon_deg": 1, "alt_m": 1, "age_s": 0}]}',
+     r"traffic\[0\].icao"),
+    (b'{"traffic": [{"icao": "ABCDEF", "lat_deg": 91, "lon_deg": 1, "alt_m": 1, "age_s": 0}]}',
+     r"traffic\[0\].lat_deg"),
+    (b'{"traffic": [{"icao": "ABCDEF", "lat_deg": 1, "lon_deg": 1, "alt_m": 1}]}',
+     r"traffic\[0\].age_s"),
+    (b'{"traffic": [{"icao": "ABCDEF", "lat_deg": 1, "lon_deg": 1, "alt_m": 1, "age_s": 0,'
+     b' "category": "E1"}]}', r"traffic\[0\].category"),
+])
+def test_bad_relayed_traffic_is_refused_naming_the_field(doc, field):
+    with pytest.raises(BroadcastError, match=field):
+        parse_broadcast(doc)

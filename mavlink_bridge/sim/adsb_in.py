@@ -11,7 +11,6 @@ tslc says it is over 5 s old. Entries then time out 5 s after their last update
 
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -19,6 +18,7 @@ from typing import TYPE_CHECKING
 from pymavlink.dialects.v20.ardupilotmega import ADSB_FLAGS_VALID_ALTITUDE, ADSB_FLAGS_VALID_COORDS
 
 from mavlink_bridge.adsb_vehicle import STALE_S
+from mavlink_bridge.geo import ground_distance_m
 from mavlink_bridge.sim.params import Params
 
 if TYPE_CHECKING:
@@ -46,15 +46,6 @@ class Traffic:
     received_s: float  # on the caller's clock
 
 
-def ground_distance_m(lat1: float, lon1: float, lat2: float, lon2: float) -> float:
-    """Great-circle distance (haversine, mean Earth radius), like AP's Location::get_distance."""
-    r = 6_371_008.8
-    p1, p2 = math.radians(lat1), math.radians(lat2)
-    dp, dl = p2 - p1, math.radians(lon2 - lon1)
-    a = math.sin(dp / 2) ** 2 + math.cos(p1) * math.cos(p2) * math.sin(dl / 2) ** 2
-    return 2 * r * math.asin(min(1.0, math.sqrt(a)))
-
-
 class TrafficList:
     """The autopilot's list of ADS-B traffic, keyed by ICAO address."""
 
@@ -63,6 +54,7 @@ class TrafficList:
         self.timeout_s = timeout_s
         self._entries: dict[int, Traffic] = {}
         self.dropped: Counter[str] = Counter()  # why reports were not kept
+        self.heard: set[int] = set()  # every address ever kept (one int per aircraft)
 
     def consider(self, msg: MAVLink_message, own_lat_deg: float, own_lon_deg: float, now_s: float,
                  own_alt_m: float = 0.0) -> bool:
@@ -100,6 +92,7 @@ class TrafficList:
         callsign = m.callsign
         if isinstance(callsign, bytes):
             callsign = callsign.decode("ascii", "replace")
+        self.heard.add(icao)
         self._entries[icao] = Traffic(
             icao=icao,
             lat_deg=lat,
