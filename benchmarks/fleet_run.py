@@ -13,7 +13,7 @@ peak RSS, the squitter decoded share at the ground receiver, the minimum pairwis
 and the conflicts (closer than PlannerParams.margin_m), UAVs landed.
 
 Run alone: .venv/bin/python benchmarks/fleet_run.py [--uavs 50] [--speedup 1]
-[--duration-s S] [--window on|off] [--seed 1] [--out DIR]
+[--duration-s S] [--window on|off] [--avoidance on|off] [--seed 1] [--out DIR]
 """
 
 from __future__ import annotations
@@ -35,11 +35,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window", default="on", choices=("on", "off"))
     ap.add_argument("--receivers", default="ground", choices=("ground", "onboard", "both"))
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--avoidance", default="on", choices=("on", "off"))
     ap.add_argument("--out", type=Path, default=None, help="also write report.json here")
     args = ap.parse_args(argv)
     opts = FleetOptions(uavs=args.uavs, seed=args.seed, out_dir=Path("/nonexistent"),
                         receivers=args.receivers, duration_s=args.duration_s,
-                        window=args.window, speedup=args.speedup)
+                        window=args.window, speedup=args.speedup,
+                        avoidance=args.avoidance == "on")
     quiet_vehicles()
     scn = build_scenario(opts.uavs, opts.seed)
     run = FleetRun(scn, opts, args.window == "on", Progress())
@@ -61,7 +63,8 @@ def main(argv: list[str] | None = None) -> int:
     for mode, q in rec.squitters.items():
         print(f"squitters {mode}: {q.decoded} of {q.heard} decoded = {q.decoded_share:.2%}")
     print(f"min separation {rec.min_separation_m:.1f} m at {rec.min_separation_at}; "
-          f"{len(rec.conflicts)} conflicts (< {rec.margin_m:g} m)")
+          f"{len(rec.conflicts)} conflicts (< {rec.margin_m:g} m); avoidance "
+          f"{args.avoidance}: {sum(u.avoidance_manoeuvres for u in rec.uavs)} manoeuvres")
     if args.out is not None:
         from dataclasses import asdict
 

@@ -47,7 +47,7 @@ def _record(paths: list[Path3], *, t_end: float = 20.0, margin_m: float = 2.0,
             window: bool = True, modes: tuple[str, ...] = ("ground",),
             decoded_bias: dict[str, int] | None = None, error_m: float = 3.0,
             heard: int = 1000, decoded: int = 970, sim_s: float = 20.0,
-            wall_s: float = 10.0) -> FleetRecord:
+            wall_s: float = 10.0, speedup: float = 2.0, kept: float = 1.0) -> FleetRecord:
     """Fly `paths` at 1 Hz into a record: the decoded counts are the truth plus a bias per
     mode, each picture error is error_m; the tally and the times are given."""
     n = len(paths)
@@ -82,6 +82,7 @@ def _record(paths: list[Path3], *, t_end: float = 20.0, margin_m: float = 2.0,
             rec.tally(float(t), m, heard=heard * k // int(t_end + 1),
                       decoded=decoded * k // int(t_end + 1))
     rec.sim_s, rec.wall_s = sim_s, wall_s
+    rec.speedup, rec.vehicle_time_kept = speedup, kept
     return rec
 
 
@@ -184,12 +185,18 @@ def test_squitters_picture_error_and_the_decoded_share_target() -> None:
 
 
 def test_real_time_target_applies_to_ground_only_runs_and_flips() -> None:
-    fast = build_report([_crossing(10.0, sim_s=300.0, wall_s=250.0)], {})
+    # The value is the sim time the vehicles kept per wall second: speedup x their share.
+    fast = build_report([_crossing(10.0, sim_s=300.0, wall_s=250.0, speedup=1.2)], {})
     t = _target(fast, "real_time")
     assert t["met"] is True and t["runs"][0]["value"] == pytest.approx(1.2)
-    slow = build_report([_crossing(10.0, sim_s=300.0, wall_s=400.0)], {})
+    paced = build_report([_crossing(10.0, sim_s=300.0, wall_s=300.01, speedup=1.0,
+                                    kept=0.995)], {})
+    assert _target(paced, "real_time")["met"] is True  # the last loop pass is no loss
+    slow = build_report([_crossing(10.0, sim_s=300.0, wall_s=300.0, speedup=1.0, kept=0.95)],
+                        {})
     assert _target(slow, "real_time")["met"] is False
-    assert slow["runs"][0]["sim_per_wall"] == pytest.approx(0.75)
+    assert slow["runs"][0]["kept_sim_per_wall"] == pytest.approx(0.95)
+    assert slow["runs"][0]["sim_per_wall"] == pytest.approx(1.0)
     both = build_report([_crossing(10.0, modes=("ground", "onboard"))], {})
     assert _target(both, "real_time")["met"] is None  # no ground-only run measured it
     assert "real_time" in both["figures_to_reach"]["not_measured"]

@@ -12,6 +12,7 @@ import pytest
 
 from adsb.channel import LinkBudget
 from rpi.cli import main
+from rpi.fleet.node import node_config
 from rpi.fleet.run import FleetOptions, FleetRun, run_fleet
 from rpi.fleet.scenario import build_scenario, pads
 
@@ -60,6 +61,26 @@ def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path
     assert mem["samples"] >= 10 and 50 < mem["start_mib"] <= mem["peak_mib"] < 4096
     assert all(u["events"] for u in run["uavs"])  # each service's own log of its flight
     assert (path.parent / "fleet_occupancy.png").stat().st_size > 10_000
+
+
+def test_the_ground_station_relays_its_traffic_to_every_vehicle(tmp_path: Path) -> None:
+    # Ground receiver only: no UAV decodes the channel itself, so what its vehicle hears as
+    # ADSB_VEHICLE came from the ground station's relay through its service. At 2x: the
+    # channel is decoded about a wall second behind, and traffic older than 5 sim s is not
+    # forwarded (ArduPilot drops it), so much faster than real time nothing would arrive.
+    opts = FleetOptions(out_dir=tmp_path, uavs=6, seed=3, launch_window_s=2.0, speedup=2.0,
+                        duration_s=60.0, window="on", receivers="ground")
+    scn = build_scenario(opts.uavs, opts.seed, launch_window_s=opts.launch_window_s)
+    rec = FleetRun(scn, opts, True, lambda s: None).run()
+    # UAVs 0 and 5 share a start/goal set (pads tens of metres apart); the other sets are
+    # further than the forwarding radius (node.FORWARD_RADIUS_M) from them.
+    for k, other in ((0, 5), (5, 0)):
+        u = rec.uavs[k]
+        assert u.traffic_reports > 0, k
+        assert scn.icaos[other] in u.traffic_heard and scn.icaos[k] not in u.traffic_heard
+    off = node_config(scn, 0, seed=1, vehicle_port=1, broadcast_port=None, window=True,
+                      plan_after_s=2.0, avoid=False)
+    assert not off.mavlink.forward_adsb and off.traffic.uav_obstacles is False
 
 
 def test_counts_come_from_what_was_decoded_not_the_truth(tmp_path: Path) -> None:

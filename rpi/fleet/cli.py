@@ -33,6 +33,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="sim time per wall second (default: 1, real time)")
     p.add_argument("--launch-window-s", type=float, default=200.0,
                    help="take-offs spread over this many sim seconds (default: 200)")
+    p.add_argument("--avoidance", default="on", choices=("on", "off"),
+                   help="each vehicle's ADS-B avoidance (ArduPilot AVD_*) from the traffic its "
+                        "service forwards; with a ground receiver the ground station relays "
+                        "what it decoded to every UAV (default: on)")
     p.set_defaults(func=_fleet)
 
 
@@ -69,6 +73,7 @@ def _fleet(args: argparse.Namespace) -> int:
     opts = FleetOptions(uavs=args.uavs, seed=args.seed, out_dir=args.out,
                         receivers=args.receivers, duration_s=args.duration_s,
                         window=args.window, speedup=args.speedup,
-                        launch_window_s=args.launch_window_s)
+                        launch_window_s=args.launch_window_s,
+                        avoidance=args.avoidance == "on")
     run_fleet(opts)
     return 0

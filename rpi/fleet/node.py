@@ -41,6 +41,21 @@ SERVICE_TICK_S = 0.1  # wall seconds between passes of each service's loop (its 
 # Faster than real time, the step is kept within half a sim second (2.5 m).
 VEHICLE_TICK_S = 0.1
 MAX_VEHICLE_STEP_S = 0.5
+# Each vehicle's ADS-B avoidance (ArduPilot's AVD_* parameters, mavlink_bridge.sim.avoidance),
+# at UAV scale: a threat is traffic coming within 10 m horizontally and 10 m vertically in the
+# next 10 s (25 ft altitude steps make a closer vertical limit unreliable); the vehicle moves
+# aside (3: horizontally, away from the threat's course) and takes AUTO back once it is
+# clear (3: if it was flying AUTO, else LOITER). Warnings (reports only) at 20 m / 20 s.
+# Traffic forwarded to the vehicle: what is within this of it (two UAVs closing at 10 m/s
+# are 200 m apart 20 s before they meet, the warning horizon), not the whole fleet.
+FORWARD_RADIUS_M = 300.0
+AVOIDANCE_PARAMS = {"ADSB_TYPE": 1, "AVD_ENABLE": 1, "AVD_F_ACTION": 3, "AVD_F_RCVRY": 3,
+                    "AVD_OBS_MAX": 100, "AVD_F_TIME": 10, "AVD_F_DIST_XY": 10,
+                    "AVD_F_DIST_Z": 10, "AVD_W_TIME": 20, "AVD_W_DIST_XY": 20,
+                    "AVD_W_DIST_Z": 20, "ADSB_LIST_RADIUS": FORWARD_RADIUS_M}
+# ArduCopter runs its avoidance at 10 Hz; fifty vehicles on one interpreter run it at 4 Hz
+# (a 5 m/s vehicle moves 1.25 m between updates; the traffic it rates changes at 1 Hz).
+AVOID_PERIOD_S = 0.25
 
 
 def free_udp_port() -> int:
@@ -50,7 +65,8 @@ def free_udp_port() -> int:
 
 
 def node_config(scn: FleetScenario, k: int, *, seed: int, vehicle_port: int,
-                broadcast_port: int | None, window: bool, plan_after_s: float) -> BridgeConfig:
+                broadcast_port: int | None, window: bool, plan_after_s: float,
+                avoid: bool = True) -> BridgeConfig:
     """The service configuration of UAV k, as a TOML document would give it."""
     a = scn.airspace
     doc: dict[str, Any] = {
@@ -60,9 +76,13 @@ def node_config(scn: FleetScenario, k: int, *, seed: int, vehicle_port: int,
                      "cells": list(a.cells)},
         # Not opened: the fleet's channel pushes the frames (PushedFrames).
         "radio": {"source": "beast"},
-        # No ADSB_VEHICLE to the vehicle: the simulated autopilot only files them.
+        # The traffic it decoded (or the ground station relayed) goes to the vehicle as
+        # ADSB_VEHICLE, for the autopilot's own avoidance (AVOIDANCE_PARAMS).
         "mavlink": {"connection": f"tcp:127.0.0.1:{vehicle_port}", "timeout_s": 5.0,
-                    "forward_adsb": False},
+                    "forward_adsb": avoid, "forward_radius_m": FORWARD_RADIUS_M},
+        # Other UAVs are counted per cell (SSP's k2) and left to that avoidance, not
+        # planned around as sudden obstacles.
+        "traffic": {"uav_obstacles": False},
         "outputs": {"avr_port": 0, "beast_port": 0, "sbs_port": 0, "json_port": 0,
                     "map": False},
         # The frames go to the fleet's channel (Service's ownship_sink), not to a sink.
@@ -85,7 +105,7 @@ class UavNode:
     def __init__(self, scn: FleetScenario, k: int, *, seed: int, clock: Callable[[], float],
                  speedup: float, window: bool, listen_broadcast: bool,
                  on_frame: Callable[[int, ScheduledFrame], None],
-                 plan_after_s: float = 2.0) -> None:
+                 plan_after_s: float = 2.0, avoid: bool = True) -> None:
         self.k = k
         self.icao = scn.icaos[k]
         home = np.array([scn.starts_m[k][0], scn.starts_m[k][1], 0.0])  # the pad under the start
@@ -93,8 +113,12 @@ class UavNode:
         tick_s = min(VEHICLE_TICK_S, MAX_VEHICLE_STEP_S / speedup)
         # TELEMETRY_HZ in sim time (as fast as the vehicle steps, faster than real time).
         rates = {**STREAMS_HZ, "GLOBAL_POSITION_INT": min(TELEMETRY_HZ * speedup, 1 / tick_s)}
+        params: dict[str, float] = ({**AVOIDANCE_PARAMS, "ADSB_ICAO_ID": self.icao} if avoid
+                                    else {})
         self.vehicle = SimVehicle("tcpin:127.0.0.1:0", float(lat), float(lon), float(alt),
-                                  speedup, speed_m_s=SPEED_M_S, tick_s=tick_s, rates_hz=rates)
+                                  speedup, speed_m_s=SPEED_M_S, tick_s=tick_s, rates_hz=rates,
+                                  params=params, avoid_period_s=AVOID_PERIOD_S)
+        self.avoid = avoid
         self.broadcast_port = free_udp_port() if listen_broadcast else None
         self._scn, self._seed, self._window = scn, seed, window
         self._plan_after_s = plan_after_s
@@ -113,13 +137,14 @@ class UavNode:
         vehicle steps by wall time x speedup but at most 0.5 wall s at once, so a vehicle
         starved of CPU falls behind the fleet's clock, and this shows by how much."""
         return self._clock() - self.started_at_s, self.vehicle.state.t_s
+
     def start(self, devnull: Any) -> None:
         self.vehicle.start()
         self.started_at_s = self._clock()
         cfg = node_config(self._scn, self.k, seed=self._seed,
                           vehicle_port=self.vehicle.address[1],
                           broadcast_port=self.broadcast_port, window=self._window,
-                          plan_after_s=self._plan_after_s)
+                          plan_after_s=self._plan_after_s, avoid=self.avoid)
         self.adsb_in = PushedFrames(cfg.radio)
         k = self.k
         self.service = Service(cfg, static=list(self._scn.airspace.static),

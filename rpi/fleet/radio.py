@@ -24,10 +24,13 @@ from adsb.decode.track import TrafficTable
 from adsb.encode.schedule import ScheduledFrame
 from adsb.types import Frame
 from planner.airspace import Airspace
-from rpi.broadcast import encode_broadcast
+from rpi.broadcast import encode_broadcast, relay_of
 from rpi.fleet.channel_worker import GROUND
 from rpi.fleet.scenario import GROUND_M, ORIGIN, FleetScenario
 from rpi.view import aircraft_enu, uav_counts
+
+RELAY_MAX_AGE_S = 10.0  # the ground station relays positions at most this old
+RELAY_PER_DATAGRAM = 200  # aircraft per broadcast datagram (~150 bytes each)
 
 
 class Tracks:
@@ -139,13 +142,21 @@ class GroundStation:
         """UAVs per cell from the decoded positions (what it broadcasts)."""
         return uav_counts(self.antenna.table.aircraft(), ORIGIN, self.airspace)
 
-    def broadcast(self, ports: list[int]) -> np.ndarray:
+    def broadcast(self, ports: list[int], now_s: float, relay: bool = False) -> np.ndarray:
+        """Send the counts (and with relay the traffic it decoded, positions under
+        RELAY_MAX_AGE_S old, RELAY_PER_DATAGRAM a datagram) to every port."""
         c = self.counts()
         # Every cell, zeros too: a receiver keeps the last count it got for a cell.
-        payload = encode_broadcast(uav_counts={str(i + 1): int(v) for i, v in enumerate(c)})
+        payloads = [encode_broadcast(uav_counts={str(i + 1): int(v) for i, v in enumerate(c)})]
+        if relay:
+            reports = [r for r in (relay_of(ac, now_s) for ac in self.antenna.table.aircraft())
+                       if r is not None and r.age_s <= RELAY_MAX_AGE_S]
+            payloads += [encode_broadcast(traffic=reports[i:i + RELAY_PER_DATAGRAM])
+                         for i in range(0, len(reports), RELAY_PER_DATAGRAM)]
         for port in ports:
-            self.sock.sendto(payload, ("127.0.0.1", port))
-            self.sent += 1
+            for payload in payloads:
+                self.sock.sendto(payload, ("127.0.0.1", port))
+                self.sent += 1
         return c
 
     def close(self) -> None:

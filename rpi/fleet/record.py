@@ -40,6 +40,9 @@ class UavTrack:
     flown_t_s: list[float] = field(default_factory=list)
     flown_m: list[tuple[float, float, float]] = field(default_factory=list)
     landed_s: float | None = None
+    avoidance_manoeuvres: int = 0  # ADS-B avoidance actions its vehicle took (AVOID_ADSB)
+    traffic_reports: int = 0  # ADSB_VEHICLE messages its vehicle received from its service
+    traffic_heard: set[int] = field(default_factory=set)  # the addresses its vehicle kept
 
 
 class ErrorPool:
@@ -117,6 +120,10 @@ class FleetRecord:
         self.conflicts: list[Conflict] = []
         self.wall_s = 0.0  # set by the runner at the end
         self.sim_s = 0.0
+        # Sim seconds per wall second the fleet's clock ran at, and the share of it the
+        # vehicles kept (their own sim time over the fleet's, summed over the UAVs).
+        self.speedup = 1.0
+        self.vehicle_time_kept = float("nan")
         # Added for the report (all optional for the runner; filled by the methods below).
         self.cpu_s = float("nan")  # user+sys of the run, when the runner measures it
         # Most UAVs seen at once in each cell over the run (Fig. 13), truth and decoded.

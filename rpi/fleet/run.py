@@ -60,6 +60,11 @@ class FleetOptions:
     lag_s: float = 1.0  # the channel is decoded this far behind now (sim seconds)
     sample_s: float = 1.0
     max_s: float = 1800.0  # give up (and say so) after this much sim time
+    # Each vehicle's ADS-B avoidance on (rpi.fleet.node.AVOIDANCE_PARAMS), its service
+    # forwarding its traffic to it, and with a ground receiver the ground station relaying
+    # the traffic it decoded to every UAV in its broadcast (rpi.broadcast "traffic", off the
+    # 1090 MHz channel, as TIS-B/ADS-R rebroadcast).
+    avoidance: bool = True
     budget: LinkBudget = field(default_factory=LinkBudget)  # every transmitter and receiver
 
     @property
@@ -247,7 +252,8 @@ class FleetRun:
             if self.nodes[k] is None and not self.finished[k] and t <= now:
                 node = UavNode(self.scn, k, seed=self.opts.seed, clock=self.clock.now,
                                speedup=self.opts.speedup, window=self.window,
-                               listen_broadcast=ground_mode, on_frame=self.tx.put)
+                               listen_broadcast=ground_mode, on_frame=self.tx.put,
+                               avoid=self.opts.avoidance)
                 node.start(self._devnull)
                 self.nodes[k] = node
                 if "onboard" in self.opts.modes:
@@ -281,7 +287,7 @@ class FleetRun:
             self._next_broadcast = horizon + 1.0
             ports = [n.broadcast_port for n in self.nodes
                      if n is not None and n.running and n.broadcast_port is not None]
-            self._last_counts = self.ground.broadcast(ports)
+            self._last_counts = self.ground.broadcast(ports, now, relay=self.opts.avoidance)
         self._track_uploads(now)
         flying = pos.copy()
         flying[~airborne] = np.nan
@@ -359,6 +365,12 @@ class FleetRun:
             self.finished[k] = True
 
     def _kept(self, node: UavNode) -> None:
+        """What a node's vehicle did, taken when it leaves: the sim time it kept, and its
+        avoidance manoeuvres."""
+        u = self.record.uavs[node.k]
+        u.avoidance_manoeuvres = node.vehicle.avoidance.manoeuvres
+        u.traffic_reports = node.vehicle.received["ADSB_VEHICLE"]
+        u.traffic_heard = set(node.vehicle.adsb_in.heard)
         fleet_s, vehicle_s = node.time_kept()
         self._time_kept = (self._time_kept[0] + fleet_s, self._time_kept[1] + vehicle_s)
 
@@ -416,6 +428,7 @@ class FleetRun:
         rec, st = self.record, self.stats
         st.bursts, st.late_bursts, st.broadcasts = self.tx.sent, self.tx.late, self.ground.sent
         rec.sim_s, rec.wall_s = st.sim_s, st.wall_s
+        rec.speedup, rec.vehicle_time_kept = self.opts.speedup, st.vehicle_time_kept
         if "ground" in self.opts.modes:
             rec.squitters["ground"] = Squitters(*self.tallies.get(GROUND, (0, 0)))
         if "onboard" in self.opts.modes:
