@@ -33,6 +33,8 @@ from typing import NamedTuple, get_type_hints
 import numpy as np
 from numba import njit, typeof, types
 
+from adsb.decode.borrow import borrowed, keep
+
 PREAMBLE_US = 8.0
 PULSES_US = (0.0, 1.0, 3.5, 4.5)
 NOISE_BLOCK = 1024  # samples per noise-floor block
@@ -1662,16 +1664,28 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     after a frame, the frames under its preamble (_recover_chain).
     """
     p = params
-    tabs = CrcTables(syn1_112, pos1_112, syn1_56, pos1_56, syn2, pos2, use2, crc_table,
-                     ebit112, ebit56)
-    ic = IcaoTable(keys, times, ttl)
-    out = Found(out_msg, out_pos, out_rssi, out_fix)
-    pt = _phases()
-    w = _slicer()
-    best = np.zeros(14, np.uint8)
-    back = np.zeros((112, 2), np.int64)  # the sequence fit's back-pointers and bits
-    seq = np.zeros(112, np.int64)
-    memo = _start_memo()
+    # Every array is used through a borrowed view (no reference counting: adsb.decode.
+    # borrow); the arguments outlive the call, the scratch arrays' owners are kept to its end.
+    m = borrowed(m)
+    c = borrowed(c)
+    noise = borrowed(noise)
+    stats = borrowed(stats)
+    tabs = borrowed(CrcTables(syn1_112, pos1_112, syn1_56, pos1_56, syn2, pos2, use2,
+                              crc_table, ebit112, ebit56))
+    ic = borrowed(IcaoTable(keys, times, ttl))
+    out = borrowed(Found(out_msg, out_pos, out_rssi, out_fix))
+    pt_own = _phases()
+    w_own = _slicer()
+    best_own = np.zeros(14, np.uint8)
+    back_own = np.zeros((112, 2), np.int64)  # the sequence fit's back-pointers and bits
+    seq_own = np.zeros(112, np.int64)
+    memo_own = _start_memo()
+    pt = borrowed(pt_own)
+    w = borrowed(w_own)
+    best = borrowed(best_own)
+    back = borrowed(back_own)
+    seq = borrowed(seq_own)
+    memo = borrowed(memo_own)
     off = _stage1_offsets(sp)
     maxout = out_pos.size
     nout = 0
@@ -1687,12 +1701,15 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     soft_hi = -1.0
     s = start
     last = min(stop, m.size - int((PREAMBLE_US + 112.0) * sp) - 3)
-    s1 = _stage1_codes(m, start, last, off, noise, p)
+    s1_own = _stage1_codes(m, start, last, off, noise, p)
+    s1 = borrowed(s1_own)
     # A preamble passes at a phase only if its mean pulse is over pulse_to_noise noise
     # means (on a frame's tail too): the pulse-sum bound over all phases at once rejects
     # ~93 % of noise hits before the coarse and phase tests, and only hits those reject.
-    pw = _pulse_weights(sp, p.n_phases)
-    acc = np.zeros(max(MAX_PHASES, p.n_phases), np.float32)  # (a size LLVM cannot fold)
+    pw_own = _pulse_weights(sp, p.n_phases)
+    acc_own = np.zeros(max(MAX_PHASES, p.n_phases), np.float32)  # (a size LLVM cannot fold)
+    pw = borrowed(pw_own)
+    acc = borrowed(acc_own)
     rel, slack = _pulse_sum_slack(m, sp, pw.size // MAX_PHASES)
     pulse_k = 4.0 * (0.5 * sp) * p.pulse_to_noise  # the pulse sum's threshold per noise mean
     while s < last:
@@ -1761,6 +1778,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
         s = max(s + 1, int(_tail_scan_from(m, best_t0, nbits, sp, nl)))
     carry[0] = last_end
     carry[1] = last_score
+    keep(pt_own, w_own, best_own, back_own, seq_own, memo_own, s1_own, pw_own, acc_own)
     return nout, s
 
 
@@ -1844,16 +1862,27 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     a start inside one is skipped. Starts are tried on whole samples in [start, stop).
     """
     n = m.size
-    ic = IcaoTable(keys, times, ttl)
+    m = borrowed(m)  # (no reference counting: see demodulate)
+    c = borrowed(c)
+    noise = borrowed(noise)
+    crc_table = borrowed(crc_table)
+    busy_lo = borrowed(busy_lo)
+    busy_hi = borrowed(busy_hi)
+    out_msg = borrowed(out_msg)
+    out_pos = borrowed(out_pos)
+    out_rssi = borrowed(out_rssi)
+    ic = borrowed(IcaoTable(keys, times, ttl))
     chip = 0.5 * sp
     d0 = PREAMBLE_US * sp
     maxout = out_msg.shape[0]
     nout = nout0
-    msg = np.zeros(14, np.uint8)
+    msg_own = np.zeros(14, np.uint8)
+    msg = borrowed(msg_own)
     # The first byte of every address in the table: a start whose address (bits 8-31)
     # begins with another byte cannot be known, and bits 8-15 tell it (nearly every start
     # that gets that far).
-    top = np.zeros(256, np.bool_)
+    top_own = np.zeros(256, np.bool_)
+    top = borrowed(top_own)
     for k in range(keys.size):
         if keys[k] >= 0:
             top[(keys[k] >> 16) & 0xFF] = True
@@ -1870,7 +1899,8 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     fb = (d0 + chip) - ob
     fast = (0 <= start and lim < (1 << 31) and (fa == 0.0 or 1e-6 < fa < 1.0 - 1e-6)
             and ((fa == 0.0 and fb == 0.0) or 1e-6 < fb < 1.0 - 1e-6))
-    gate = _gate_codes(m, start, lim, oa, ob, noise) if fast else np.zeros(0, np.bool_)
+    gate_own = _gate_codes(m, start, lim, oa, ob, noise) if fast else np.zeros(0, np.bool_)
+    gate = borrowed(gate_own)
     while p < lim:
         if fast and not gate[p - start]:  # most starts: a quick skip
             p += 1
@@ -1916,4 +1946,5 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
             out_rssi[nout] = _power_db(m, int(a), int(a + nbits * sp))
             nout += 1
         p = int(a + nbits * sp) - int(PREAMBLE_US * sp)
+    keep(msg_own, top_own, gate_own)
     return nout
