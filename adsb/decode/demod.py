@@ -128,7 +128,7 @@ S_NONE, S_SOFT, S_AP, S_FIX2, S_FIX1, S_IID, S_CLEAN11, S_CLEAN = 0, 1, 2, 3, 4,
 SOFT_CANDIDATES = 6  # least certain bits a soft repair may choose from
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _integ(c, m, a, b):
     # Exact integral of the piecewise-constant signal m over [a, b) via running sum c.
     ia = int(a)
@@ -136,14 +136,14 @@ def _integ(c, m, a, b):
     return (c[ib] + (b - ib) * m[ib]) - (c[ia] + (a - ia) * m[ia])
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _cum(c, m, x):
     # Running integral of m up to x; chip edges are shared, so each is evaluated once.
     i = int(x)
     return c[i] + (x - i) * m[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _preamble(c, m, t0, sp):
     # (weakest pulse, mean pulse, mean quiet part, second-weakest pulse) of a preamble
     # at t0, per sample.
@@ -166,6 +166,10 @@ def _preamble(c, m, t0, sp):
     return min(lo1, lo2) / half, (pa + pb + pc + pd) / (4.0 * half), g, second / half
 
 
+# Every kernel is compiled with error_model="numpy": a float division is the division alone,
+# not a test of its divisor for zero and a branch to raise ZeroDivisionError (no divisor
+# here can be zero; the quotients are the same).
+#
 # Explicit signatures of the entry kernels (issue 18): each is only ever called with one
 # set of types (pipeline.Decoder), so each is compiled once, at import, for those; an int
 # where a float is declared is converted instead of compiling a second specialisation.
@@ -179,7 +183,7 @@ _INT = types.int64
 _FLT = types.float64
 
 
-@njit(_F64(_F32, _F64), cache=True, nogil=True)
+@njit(_F64(_F32, _F64), cache=True, nogil=True, error_model="numpy")
 def _running_sum(m: np.ndarray, out: np.ndarray) -> np.ndarray:
     # out[i] = sum of m[:i] in float64, so window integrals stay exact over long buffers;
     # returns out[:m.size + 1].
@@ -208,7 +212,7 @@ class RunningSum:
 NOISE_BRACKET = (0.88, 1.14)  # around the last block's 20th percentile: where to look first
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _kth_near(x: np.ndarray, k: int, guess: np.float32, buf: np.ndarray) -> np.float32:
     """The k-th smallest (from 0) of x if it lies in NOISE_BRACKET times guess, else -1.
 
@@ -244,7 +248,7 @@ def _kth_near(x: np.ndarray, k: int, guess: np.float32, buf: np.ndarray) -> np.f
     return buf[k - n_lo]
 
 
-@njit(_F32(_F32, _INT, _INT), cache=True, nogil=True)
+@njit(_F32(_F32, _INT, _INT), cache=True, nogil=True, error_model="numpy")
 def noise_floor(m, block, span):
     """Per-block noise mean, robust to traffic: from the block's 20th percentile.
 
@@ -277,13 +281,13 @@ def noise_floor(m, block, span):
     return out
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _icao_of(msg: np.ndarray) -> int:
     # The 24-bit address field AA (bits 8-31) of DF11/17/18.
     return (int(msg[1]) << 16) | (int(msg[2]) << 8) | int(msg[3])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _icao_slot(keys: np.ndarray, icao: int) -> int:
     mask = keys.size - 1
     h = (icao * 2654435761) & mask
@@ -292,13 +296,13 @@ def _icao_slot(keys: np.ndarray, icao: int) -> int:
     return h
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _icao_known(ic: IcaoTable, icao: int, t: float) -> bool:
     h = _icao_slot(ic.keys, icao)
     return ic.keys[h] == icao and t - ic.times[h] <= ic.ttl
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _learn_icao(ic: IcaoTable, msg: np.ndarray, t_s: float) -> None:
     # A clean DF11/17/18 teaches the ICAO filter (DF18 only for CF 0: an ICAO address).
     if (msg[0] >> 3) == 18 and (msg[0] & 7) != 0:
@@ -309,7 +313,7 @@ def _learn_icao(ic: IcaoTable, msg: np.ndarray, t_s: float) -> None:
     ic.times[h] = t_s
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _power_db(m, d0, d1):
     # Signal level as the C receivers report it: mean power over the data samples, dBFS.
     pw = 0.0
@@ -318,7 +322,7 @@ def _power_db(m, d0, d1):
     return 10.0 * math.log10(max(pw / max(d1 - d0, 1), 1e-12))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lookup(syns, syn):
     k = np.searchsorted(syns, np.uint32(syn))
     if k < syns.size and syns[k] == syn:
@@ -326,7 +330,7 @@ def _lookup(syns, syn):
     return -1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _crc_syndrome(msg, nbytes, table):
     crc = np.uint32(0)
     for i in range(nbytes - 3):
@@ -336,7 +340,7 @@ def _crc_syndrome(msg, nbytes, table):
     return int(crc ^ tail)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _score(msg: np.ndarray, tabs: CrcTables, ic: IcaoTable, t_s: float,
            fixpos: np.ndarray) -> tuple[int, int]:
     """Score msg in place (repairing it); returns (score, corrected_bits).
@@ -391,7 +395,7 @@ def _score(msg: np.ndarray, tabs: CrcTables, ic: IcaoTable, t_s: float,
     return S_NONE, 0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _weak_bits(conf, nbits, fixpos, max_rank):
     # A real bit error is a bit sliced with little margin; noise that happens to land on a
     # repairable syndrome flips an arbitrary bit, and a bit received with full margin is
@@ -412,7 +416,7 @@ def _weak_bits(conf, nbits, fixpos, max_rank):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _iid_or_error(msg, nbits, conf, crc_table, fixpos, max_rank):
     """A DF11 whose parity leaves a non-zero interrogator code: a real code, or weak bits
     read wrong? If one or two flips among the code bits clear it and those bits are among
@@ -435,7 +439,7 @@ def _iid_or_error(msg, nbits, conf, crc_table, fixpos, max_rank):
     return (S_FIX1 if n == 1 else S_FIX2), n
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _df_without_spill(chip_lo, chip_hi, spill):
     # The DF (bits 0-4) re-sliced with the spill of the neighbours (first slice) off.
     df = 0
@@ -450,7 +454,7 @@ def _df_without_spill(chip_lo, chip_hi, spill):
     return df
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _soft_repair(msg: np.ndarray, chip_lo: np.ndarray, chip_hi: np.ndarray, nbits: int,
                  max_flips: int, out: np.ndarray, tabs: CrcTables, ic: IcaoTable,
                  t_s: float) -> tuple[int, int]:
@@ -504,7 +508,7 @@ def _soft_repair(msg: np.ndarray, chip_lo: np.ndarray, chip_hi: np.ndarray, nbit
     return S_SOFT, nflip
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rank(score, order, n):
     # order[:n] = phase indices by descending score (n <= 32: insertion sort).
     for i in range(n):
@@ -518,12 +522,12 @@ def _rank(score, order, n):
         order[j + 1] = v
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _valid_df(df):
     return df in (0, 4, 5, 11, 16, 17, 18, 20, 21)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _mlse_steps(m, a, w0, w1, w2, j0, j1, c0, c1, back):
     # Viterbi over bits j0..j1-1 from the costs (c0, c1) of the fit up to bit j0 - 1
     # ending in a 0 or a 1; returns the new costs. The state is the previous bit. Samples
@@ -546,7 +550,7 @@ def _mlse_steps(m, a, w0, w1, w2, j0, j1, c0, c1, back):
     return c0, c1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _mlse_trace(back, nb, last, bits):
     # The bits of the best fit of nb bits ending in `last`, traced back; returns the DF.
     bits[nb - 1] = last
@@ -555,7 +559,7 @@ def _mlse_trace(back, nb, last, bits):
     return (bits[0] << 4) | (bits[1] << 3) | (bits[2] << 2) | (bits[3] << 1) | bits[4]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _slice_mlse(m, i0, work, back, bits):
     """Slice a 2 Msps frame whose first pulse starts in sample i0 by sequence estimation.
 
@@ -599,7 +603,7 @@ def _slice_mlse(m, i0, work, back, bits):
     return nbits
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _mlse_margins(m, i0, bits, nbits, conf):
     """conf[j]: how much worse the _slice_mlse fit of bits gets with bit j flipped."""
     w0 = 0.5 * (m[i0] + m[i0 + 7])
@@ -624,7 +628,7 @@ def _mlse_margins(m, i0, bits, nbits, conf):
         conf[j] = max(e, 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _slice_aligned(m, i0, work, conf):
     """Slice a 2 Msps frame whose chips fall exactly on samples i0 + 16 + k; returns nbits.
 
@@ -657,7 +661,7 @@ def _slice_aligned(m, i0, work, conf):
     return nbits
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _data_chips(c, m, a, sp, nb):
     # Over nb data bits from a, per sample: (mean lit-chip level, mean chip contrast).
     half = 0.5 * sp
@@ -672,7 +676,7 @@ def _data_chips(c, m, a, sp, nb):
     return lit / (nb * half), con / (nb * half)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tail_slice(c, m, t0a, nbits, lev_a, nl, t0b, lev_b, sp, isi, msg, conf, kind):
     """Slice frame A (start t0a) whose tail lies under frame B's preamble (start t0b).
 
@@ -754,7 +758,7 @@ TAIL_FLIP_BITS = 8  # bits a tail recovery may flip among: all erasures, then le
 TAIL_STARTS = 8  # best-ranked starts a tail recovery slices
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tail_scan_from(m, t0, nbits, sp, nl):
     """Where the scan must resume after the frame of nbits starting at t0.
 
@@ -774,7 +778,7 @@ def _tail_scan_from(m, t0, nbits, sp, nl):
     return end - PREAMBLE_US * sp
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _lit_before(m, t0, sp, nl):
     # A frame ending under the preamble at t0 fills half its chips just before it. Over
     # the last 4 us the mean is ~0.7 noise means (as estimated) in noise alone and ~1.7
@@ -787,7 +791,7 @@ def _lit_before(m, t0, sp, nl):
     return tot > 1.2 * nl * max(k1 - k0, 1)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tail_starts(c: np.ndarray, m: np.ndarray, t0b: float, sp: float, nl: float,
                  p: KernelParams, busy: np.ndarray, best_t: np.ndarray, best_n: np.ndarray,
                  best_r: np.ndarray) -> None:
@@ -840,7 +844,7 @@ def _tail_starts(c: np.ndarray, m: np.ndarray, t0b: float, sp: float, nl: float,
             best_n[k] = nb
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tail_flip_candidates(kind: np.ndarray, conf: np.ndarray, nbits: int,
                           cand: np.ndarray) -> int:
     # Bits a tail recovery may flip: erasures first, then by margin; never the DF bits.
@@ -866,7 +870,7 @@ def _tail_flip_candidates(kind: np.ndarray, conf: np.ndarray, nbits: int,
     return nc
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _tail_flips(syn: int, nbits: int, ap: bool, kind: np.ndarray, cand: np.ndarray, nc: int,
                 tabs: CrcTables, ic: IcaoTable, t_s: float) -> tuple[int, int]:
     """(hits, mask): the sets of flips among cand[:nc] that clear the syndrome (address/
@@ -892,7 +896,7 @@ def _tail_flips(syn: int, nbits: int, ap: bool, kind: np.ndarray, cand: np.ndarr
     return hits, hit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _recover_under(c: np.ndarray, m: np.ndarray, t0b: float, lev_b: float, sp: float,
                    nl: float, p: KernelParams, tabs: CrcTables, ic: IcaoTable, t0_s: float,
                    rate_hz: float, busy: np.ndarray, out: np.ndarray, info: np.ndarray) -> int:
@@ -1010,7 +1014,7 @@ class Found(NamedTuple):
 # per candidate are inlined into demodulate (numba inline="always").
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _phases() -> Phases:
     return Phases(np.empty(MAX_PHASES, np.float64), np.zeros(MAX_PHASES, np.float64),
                   np.zeros(MAX_PHASES, np.float64), np.empty(MAX_PHASES, np.bool_),
@@ -1018,27 +1022,27 @@ def _phases() -> Phases:
                   np.empty(MAX_PHASES, np.int64), np.empty(2 * MAX_PHASES, np.int64))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _slicer() -> Slicer:
     return Slicer(np.zeros(14, np.uint8), np.zeros(14, np.uint8), np.zeros(112, np.float64),
                   np.zeros(112, np.float64), np.zeros(112, np.float64),
                   np.zeros(112, np.uint8), np.zeros(112, np.uint8), np.full(2, -1, np.int64))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _start_memo() -> StartMemo:
     return StartMemo(np.full((MEMO_STARTS, 4), -1.0), np.full((MEMO_STARTS, 2), -1, np.int64),
                      np.zeros((MEMO_STARTS, 2), np.int64),
                      np.zeros((MEMO_STARTS, 2, 14), np.uint8))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _phase_t0(s: int, ph: int, n_phases: int) -> float:
     # Phase ph of a stage-1 hit at sample s: n_phases starts over [s - 1, s + 2).
     return s - 1.0 + 3.0 * ph / n_phases
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stage1_offsets(sp: float) -> tuple[int, int, int, int, int, int, int, int, int, int]:
     # Stage-1 pulse sample offsets: the sample at or before each pulse's start (the pulse,
     # >= 1 sample wide, covers that sample or the next one); then six samples well inside
@@ -1055,7 +1059,7 @@ S1_PULSES = 1
 S1_QUIET = 2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: KernelParams,
                   codes: np.ndarray, k0: int) -> None:
     # The stage-1 code of samples s0 .. s0+n-1 (one noise block: one threshold) into
@@ -1090,7 +1094,7 @@ def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: Ker
         codes[kb + np.uint64(j)] = np.uint8(pulses) | (np.uint8(quiet) << np.uint8(1))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _stage1_codes(m: np.ndarray, start: int, last: int, off: tuple, noise: np.ndarray,
                   p: KernelParams) -> np.ndarray:
     """Stage 1 of every sample in [start, last) at once: codes[s - start] (S1_PULSES,
@@ -1105,7 +1109,7 @@ def _stage1_codes(m: np.ndarray, start: int, last: int, off: tuple, noise: np.nd
     return codes
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
     # The four pulses (each the larger of two samples) must sum to stage1_sum times the
     # threshold, the first must clear it, and (unless on a decoded frame's tail, whose
@@ -1115,7 +1119,7 @@ def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
     return (c & S1_PULSES) != 0 and (on_tail or (c & S1_QUIET) != 0)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _next_hit(codes: np.ndarray, k: int, lim: int) -> int:
     # The first k' in [k, lim) whose stage-1 code passes off a frame's tail (pulses and
     # quiet parts), else lim. Its branch is taken for ~97 % of noise samples (predictable);
@@ -1128,7 +1132,7 @@ def _next_hit(codes: np.ndarray, k: int, lim: int) -> int:
 PULSE_SUM_J0 = -1  # the first sample a phase's pulses may touch, from the hit (_phase_t0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pulse_weights(sp: float, n_phases: int) -> np.ndarray:
     """w[j * MAX_PHASES + ph]: how much of sample s + PULSE_SUM_J0 + j lies in the four
     pulse windows of phase ph of a hit at s (0 for ph >= n_phases), so that the phase's
@@ -1151,7 +1155,7 @@ def _pulse_weights(sp: float, n_phases: int) -> np.ndarray:
     return w.astype(np.float32).ravel()
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pulse_sum_slack(m: np.ndarray, sp: float, n_weights: int) -> tuple[float, float]:
     """(relative, absolute) slack of the pulse-sum bound (_pulse_sum_passes) against the
     preamble test's own arithmetic; (-1, 0) when m is not finite (no bound then).
@@ -1178,14 +1182,14 @@ def _pulse_sum_slack(m: np.ndarray, sp: float, n_weights: int) -> tuple[float, f
 PULSE_SUM_GATE = 9.0  # stage 1's four pulse samples sum under this many noise means: bound first
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _stage1_pulses(m: np.ndarray, s: int, off: tuple) -> float:
     # Stage 1's four pulse samples at s (each the larger of two), summed.
     return (max(m[s + off[0]], m[s + off[0] + 1]) + max(m[s + off[1]], m[s + off[1] + 1])
             + max(m[s + off[2]], m[s + off[2] + 1]) + max(m[s + off[3]], m[s + off[3] + 1]))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _pulse_sum_passes(m: np.ndarray, s: int, w: np.ndarray, acc: np.ndarray,
                       lim: float) -> bool:
     # Whether the four pulses of any phase of the hit at s may sum over lim (a bound,
@@ -1207,7 +1211,7 @@ def _pulse_sum_passes(m: np.ndarray, s: int, w: np.ndarray, acc: np.ndarray,
     return above
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
                    p: KernelParams) -> bool:
     # Most hits are noise: a quarter of the phases with thresholds eased by `coarse` must
@@ -1223,7 +1227,7 @@ def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
     return False
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
                   busy_end: float, soft_lo: float, soft_hi: float, p: KernelParams,
                   pt: Phases) -> bool:
@@ -1267,7 +1271,7 @@ def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
     return any_ok
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rank_passing(corr: np.ndarray, okph: np.ndarray, order: np.ndarray, n: int) -> None:
     # order: the passing phases by descending corr (ties in phase order), then the others.
     # Only passing phases are ever sliced, so only they are sorted: the same order of
@@ -1288,7 +1292,7 @@ def _rank_passing(corr: np.ndarray, okph: np.ndarray, order: np.ndarray, n: int)
             k += 1
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _rank_phases(pt: Phases, n_phases: int, by_data: bool) -> None:
     # order: phases by preamble correlation; with by_data (on a decoded frame's tail)
     # alternated with the best by data contrast.
@@ -1313,7 +1317,7 @@ def _rank_phases(pt: Phases, n_phases: int, by_data: bool) -> None:
         order[i] = merged[i]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _slice_phase(c: np.ndarray, m: np.ndarray, t0: float, sp: float, df_spill: float,
                  fix_df: bool, chip_lo: np.ndarray, chip_hi: np.ndarray,
                  msg: np.ndarray) -> int:
@@ -1355,7 +1359,7 @@ def _slice_phase(c: np.ndarray, m: np.ndarray, t0: float, sp: float, df_spill: f
     return nbits
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _spill_look(w: Slicer, nbits: int, spill: float) -> None:
     # Re-slice with the neighbours' spill taken off (the last look's decisions stand for
     # the neighbours) into w.work, w.conf and w.bits (in place: the last look's decision
@@ -1382,7 +1386,7 @@ def _spill_look(w: Slicer, nbits: int, spill: float) -> None:
         work[j >> 3] |= np.uint8(b << (7 - (j & 7)))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _judge_phase(w: Slicer, nbits: int, lev: float, relaxed: bool, weak: bool, sp: float,
                  t_s: float, p: KernelParams, tabs: CrcTables,
                  ic: IcaoTable) -> tuple[int, int]:
@@ -1437,7 +1441,7 @@ def _judge_phase(w: Slicer, nbits: int, lev: float, relaxed: bool, weak: bool, s
     return sc, fix
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _try_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float, on_tail: bool,
                 t0_s: float, rate_hz: float, p: KernelParams, tabs: CrcTables, ic: IcaoTable,
                 pt: Phases, w: Slicer,
@@ -1492,7 +1496,7 @@ def _try_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float, on_t
     return best_score, best_fix, best_t0, f_nb, f_t0, f_lev
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy", inline="always")
 def _try_sample_starts(m: np.ndarray, s: int, nl: float, busy_end: float, on_tail: bool,
                        t0_s: float, rate_hz: float, p: KernelParams, tabs: CrcTables,
                        ic: IcaoTable, pt: Phases, w: Slicer, back: np.ndarray,
@@ -1575,7 +1579,7 @@ def _try_sample_starts(m: np.ndarray, s: int, nl: float, busy_end: float, on_tai
     return best_score, best_fix, best_t0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _put(out: Found, k: int, msg: np.ndarray, t0: float, fix: int, rssi: float) -> None:
     out.msg[k, :] = msg
     out.pos[k] = t0
@@ -1583,7 +1587,7 @@ def _put(out: Found, k: int, msg: np.ndarray, t0: float, fix: int, rssi: float) 
     out.rssi[k] = rssi
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _recover_chain(c: np.ndarray, m: np.ndarray, t0b: float, sp: float, nl: float,
                    t0_s: float, rate_hz: float, p: KernelParams, tabs: CrcTables,
                    ic: IcaoTable, out: Found, stats: np.ndarray, nout: int,
@@ -1644,7 +1648,8 @@ _PARAMS = typeof(DemodParams().kernel())
     _F32, _F64, _INT, _INT, _FLT, _F32, _FLT, _FLT, _PARAMS,  # m .. params
     _U32, _I16_2, _U32, _I16_2, _U32, _I16_2, types.boolean, _U32,  # repair and CRC tables
     _I64, _F64, _FLT, _U32, _U32,  # ICAO filter, single-bit syndromes
-    _U8_2, _F64, _F64, _I64, _I64, _F64), cache=True, nogil=True)  # out_*, stats, carry
+    _U8_2, _F64, _F64, _I64, _I64, _F64),  # out_*, stats, carry
+    cache=True, nogil=True, error_model="numpy")
 def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
                syn1_112, pos1_112, syn1_56, pos1_56, syn2, pos2, use2,
                crc_table, keys, times, ttl, ebit112, ebit56,
@@ -1785,7 +1790,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
 SYNC_LEVEL = 3.0  # a sync-word candidate's first data chip pair over this many noise means
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> int:
     # The DF of a frame whose data starts at a if it is 11, 17 or 18 and its first 5 bits
     # are lit (their pulses average SYNC_LEVEL noise means); else 0. A start is given up
@@ -1806,7 +1811,7 @@ def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> 
     return df
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _slice_chips(c: np.ndarray, m: np.ndarray, a: float, chip: float, j0: int, j1: int,
                  msg: np.ndarray) -> None:
     # Bits j0..j1-1 of the frame whose data starts at a, first chip against second, ORed
@@ -1817,7 +1822,7 @@ def _slice_chips(c: np.ndarray, m: np.ndarray, a: float, chip: float, j0: int, j
             msg[j >> 3] |= np.uint8(0x80 >> (j & 7))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _gate_block(m: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
                 gate: np.ndarray, k0: int) -> None:
     # The header-search gate of starts p0 .. p0+n-1 (one noise block: one threshold) into
@@ -1832,7 +1837,7 @@ def _gate_block(m: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
         gate[kb + np.uint64(j)] = not max(m[i + ua], m[i + ub]) < thr
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _gate_codes(m: np.ndarray, start: int, lim: int, oa: int, ob: int,
                 noise: np.ndarray) -> np.ndarray:
     """The gate of every start in [start, lim) at once (gate[p - start]), the threshold
@@ -1849,7 +1854,7 @@ def _gate_codes(m: np.ndarray, start: int, lim: int, oa: int, ob: int,
 
 
 @njit(_INT(_F32, _F64, _INT, _INT, _FLT, _F32, _FLT, _FLT, _U32, _I64, _F64, _FLT, _F64, _F64,
-           _U8_2, _F64, _F64, _INT), cache=True, nogil=True)
+           _U8_2, _F64, _F64, _INT), cache=True, nogil=True, error_model="numpy")
 def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, times, ttl,
                 busy_lo, busy_hi, out_msg, out_pos, out_rssi, nout0):
     """Find DF11/17/18 frames by their header (DF + a recently heard ICAO) where the
