@@ -130,17 +130,24 @@ SOFT_CANDIDATES = 6  # least certain bits a soft repair may choose from
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _integ(c, m, a, b):
-    # Exact integral of the piecewise-constant signal m over [a, b) via running sum c.
+    # Exact integral of the piecewise-constant signal m over [a, b) via running sum c
+    # (a >= 0: the index is read unsigned, as in _cum).
     ia = int(a)
     ib = int(b)
-    return (c[ib] + (b - ib) * m[ib]) - (c[ia] + (a - ia) * m[ia])
+    ua = np.uint64(ia)
+    ub = np.uint64(ib)
+    return (c[ub] + (b - ib) * m[ub]) - (c[ua] + (a - ia) * m[ua])
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _cum(c, m, x):
     # Running integral of m up to x; chip edges are shared, so each is evaluated once.
+    # x >= 0 at every call (a phase starting before the buffer is skipped first), so the
+    # index is read unsigned: numba then drops its wrap-around of a negative index (a
+    # shift, two ands and an add for each of the two reads).
     i = int(x)
-    return c[i] + (x - i) * m[i]
+    u = np.uint64(i)
+    return c[u] + (x - i) * m[u]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
