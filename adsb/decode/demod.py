@@ -1122,7 +1122,7 @@ def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
     # threshold, the first must clear it, and (unless on a decoded frame's tail, whose
     # pulses fill them) the six quiet-part samples must be low against the pulses: this
     # stops most hits inside other frames' data. ~3 % of noise samples pass.
-    c = codes[k]
+    c = codes[np.uint64(k)]  # (k >= 0: unsigned, no wrap-around of a negative index)
     return (c & S1_PULSES) != 0 and (on_tail or (c & S1_QUIET) != 0)
 
 
@@ -1131,7 +1131,8 @@ def _next_hit(codes: np.ndarray, k: int, lim: int) -> int:
     # The first k' in [k, lim) whose stage-1 code passes off a frame's tail (pulses and
     # quiet parts), else lim. Its branch is taken for ~97 % of noise samples (predictable);
     # testing the pulse bit first, as on a tail, is a coin toss in noise (46 % pass it).
-    while k < lim and codes[k] != S1_PULSES | S1_QUIET:
+    # (k >= 0: read unsigned, with no wrap-around of a negative index in the loop.)
+    while k < lim and codes[np.uint64(k)] != S1_PULSES | S1_QUIET:
         k += 1
     return k
 
@@ -1914,7 +1915,7 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     gate_own = _gate_codes(m, start, lim, oa, ob, noise) if fast else np.zeros(0, np.bool_)
     gate = borrowed(gate_own)
     while p < lim:
-        if fast and not gate[p - start]:  # most starts: a quick skip
+        if fast and not gate[np.uint64(p - start)]:  # most starts: a quick skip (p >= start)
             p += 1
             continue
         while ib < nb and busy_hi[ib] <= p:
