@@ -45,6 +45,8 @@ def test_encode_output_paths_are_checked_first(tmp_path, capsys, monkeypatch) ->
     assert "directory" in fails_cleanly(capsys, [*STATE, "--iq", "dir"], "iq")
     assert "directory" in fails_cleanly(capsys, [*STATE, "--iq", "dir/"], "iq")
     assert "does not exist" in fails_cleanly(capsys, [*STATE, "--iq", "nodir/x.cu8"], "iq")
+    # A name over NAME_MAX: stat itself refuses it (found by tests/test_fuzz_inputs.py).
+    assert "too long" in fails_cleanly(capsys, [*STATE, "--iq", "1" * 400], "iq")
     track = tmp_path / "t.csv"
     track.write_text("t_s,icao,lat_deg,lon_deg,alt_ft\n0,40621D,52,4,1000\n")
     fails_cleanly(capsys, ["encode", "--track", str(track), "--out", "nodir/x.csv"], "out")

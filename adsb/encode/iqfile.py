@@ -31,16 +31,25 @@ def output_problem(path: str | os.PathLike[str]) -> str | None:
     would otherwise fail only at the end, after the whole output was made.
     """
     p = Path(path)
-    if str(path).endswith(os.sep) or p.is_dir():
-        return f"{p} is a directory; give a file name"
-    folder = p.parent if str(p.parent) else Path(".")
-    if not folder.exists():
-        return f"folder {folder} does not exist"
-    if not folder.is_dir():
-        return f"{folder} is not a folder"
+    try:
+        if str(path).endswith(os.sep) or p.is_dir():
+            return f"{p} is a directory; give a file name"
+        folder = p.parent if str(p.parent) else Path(".")
+        if not folder.exists():
+            return f"folder {folder} does not exist"
+        if not folder.is_dir():
+            return f"{folder} is not a folder"
+    except OSError as e:  # a name over NAME_MAX, a loop of links: stat itself refuses
+        return f"{_short(p)}: {e.strerror or e}"
     if not os.access(folder, os.W_OK | os.X_OK):
         return f"no permission to write in {folder}"
     return None
+
+
+def _short(p: Path, keep: int = 60) -> str:
+    """A path for an error line: a 400-character name is cut to its ends."""
+    s = str(p)
+    return s if len(s) <= keep else f"{s[:keep // 2]}...{s[-keep // 2:]}"
 
 
 class AtomicFile:
