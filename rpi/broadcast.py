@@ -28,6 +28,7 @@ from adsb.decode.fields import category_text
 from adsb.types import Aircraft
 from adsb.units import M_PER_FT, MPS_PER_FPM, MPS_PER_KT
 from planner.geometry import Box
+from rpi.view import aircraft_alt_m
 
 log = logging.getLogger("adsb_bridge.broadcast")
 MAX_DATAGRAM = 65507
@@ -55,12 +56,12 @@ class RelayedTraffic:
 def relay_of(ac: Aircraft, now_s: float) -> RelayedTraffic | None:
     """One aircraft of a traffic table as the ground station relays it; None without a
     position and an altitude."""
-    alt_ft = ac.alt_geom_ft if ac.alt_geom_ft is not None else ac.alt_baro_ft
-    if ac.lat_deg is None or ac.lon_deg is None or alt_ft is None:
+    alt_m = aircraft_alt_m(ac)
+    if ac.lat_deg is None or ac.lon_deg is None or alt_m is None:
         return None
     fix_s = ac.last_pos_s if ac.last_pos_s is not None else ac.last_seen_s
     return RelayedTraffic(
-        ac.icao, ac.lat_deg, ac.lon_deg, alt_ft * M_PER_FT, max(0.0, now_s - fix_s),
+        ac.icao, ac.lat_deg, ac.lon_deg, alt_m, max(0.0, now_s - fix_s),
         gs_m_s=None if ac.gs_kt is None else ac.gs_kt * MPS_PER_KT,
         track_deg=ac.track_deg, vr_m_s=None if ac.vr_fpm is None else ac.vr_fpm * MPS_PER_FPM,
         category=_category(ac.category))
@@ -112,14 +113,11 @@ class RelayedPicture:
         if not self._by_icao:
             return own
         ours = {a.icao: a for a in own}
-        out = list(own)
         for icao, r in self._by_icao.items():
             mine = ours.get(icao)
-            if mine is None:
-                out.append(r)
-            elif (mine.last_pos_s or -math.inf) < (r.last_pos_s or 0.0):
-                out[out.index(mine)] = r
-        return out
+            if mine is None or (mine.last_pos_s or -math.inf) < (r.last_pos_s or 0.0):
+                ours[icao] = r
+        return list(ours.values())
 
 
 @dataclass

@@ -246,7 +246,6 @@ class Avoidance:
         self.previous_mode: str | None = None  # the mode before the action took over
         self.took_mode: str | None = None  # the mode this threat switched to, if it did
         self.manoeuvres = 0  # HIGH threats that started an action (escape, RTL, hover)
-        self.last: Threat | None = None
 
     def update(self, now_s: float, mode: str, alt_amsl_m: float, own_pos_m: np.ndarray,
                own_vel_m_s: np.ndarray, obstacles: Obstacles, lim: Limits) -> Decision:
@@ -258,7 +257,6 @@ class Avoidance:
         ratings = rate_all(own_pos_m, own_vel_m_s, tracked, lim) if len(tracked) else None
         i = ratings.most_serious() if ratings is not None else None
         worst = None if i is None or ratings is None else ratings.threat(int(tracked.icao[i]), i)
-        self.last = worst
         new = worst.level if worst is not None else MAV_COLLISION_THREAT_LEVEL_NONE
         action = lim.fail_action
         if lim.fail_alt_min_m > 0 and alt_amsl_m < lim.fail_alt_min_m:

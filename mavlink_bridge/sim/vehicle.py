@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from pymavlink.dialects.v20.ardupilotmega import (
+    MAV_COLLISION_ACTION_REPORT,
     MAV_COLLISION_SRC_ADSB,
     MAV_COLLISION_THREAT_LEVEL_HIGH,
     MAV_MISSION_TYPE_MISSION,
@@ -585,7 +586,8 @@ class SimVehicle:
             ap.escape((de, dn, du), avoidance.ESCAPE_S)
         if d.notify is not None:
             t = d.notify
-            action = lim.fail_action if t.level == MAV_COLLISION_THREAT_LEVEL_HIGH else 1
+            action = (lim.fail_action if t.level == MAV_COLLISION_THREAT_LEVEL_HIGH
+                      else MAV_COLLISION_ACTION_REPORT)
             self._send(self._mav.collision_encode(
                 MAV_COLLISION_SRC_ADSB, t.icao, action, t.level, t.time_to_closest_s,
                 t.closest_z_m, t.closest_xy_m))

@@ -41,21 +41,21 @@ SERVICE_TICK_S = 0.1  # wall seconds between passes of each service's loop (its 
 # Faster than real time, the step is kept within half a sim second (2.5 m).
 VEHICLE_TICK_S = 0.1
 MAX_VEHICLE_STEP_S = 0.5
+# Traffic forwarded to the vehicle: what is within this of it (two UAVs closing at 10 m/s
+# are 200 m apart 20 s before they meet, the warning horizon), not the whole fleet.
+FORWARD_RADIUS_M = 300.0
 # Each vehicle's ADS-B avoidance (ArduPilot's AVD_* parameters, mavlink_bridge.sim.avoidance),
 # at UAV scale: a threat is traffic coming within 10 m horizontally and 10 m vertically in the
 # next 10 s (25 ft altitude steps make a closer vertical limit unreliable); the vehicle moves
 # aside (3: horizontally, away from the threat's course) and takes AUTO back once it is
 # clear (3: if it was flying AUTO, else LOITER). Warnings (reports only) at 20 m / 20 s.
-# Traffic forwarded to the vehicle: what is within this of it (two UAVs closing at 10 m/s
-# are 200 m apart 20 s before they meet, the warning horizon), not the whole fleet.
-FORWARD_RADIUS_M = 300.0
 AVOIDANCE_PARAMS = {"ADSB_TYPE": 1, "AVD_ENABLE": 1, "AVD_F_ACTION": 3, "AVD_F_RCVRY": 3,
                     "AVD_OBS_MAX": 100, "AVD_F_TIME": 10, "AVD_F_DIST_XY": 10,
                     "AVD_F_DIST_Z": 10, "AVD_W_TIME": 20, "AVD_W_DIST_XY": 20,
                     "AVD_W_DIST_Z": 20, "ADSB_LIST_RADIUS": FORWARD_RADIUS_M}
 # ArduCopter runs its avoidance at 10 Hz; fifty vehicles on one interpreter run it at 4 Hz
 # (a 5 m/s vehicle moves 1.25 m between updates; the traffic it rates changes at 1 Hz).
-AVOID_PERIOD_S = 0.25
+VEHICLE_AVOID_PERIOD_S = 0.25
 
 
 def free_udp_port() -> int:
@@ -117,7 +117,7 @@ class UavNode:
                                     else {})
         self.vehicle = SimVehicle("tcpin:127.0.0.1:0", float(lat), float(lon), float(alt),
                                   speedup, speed_m_s=SPEED_M_S, tick_s=tick_s, rates_hz=rates,
-                                  params=params, avoid_period_s=AVOID_PERIOD_S)
+                                  params=params, avoid_period_s=VEHICLE_AVOID_PERIOD_S)
         self.avoid = avoid
         self.broadcast_port = free_udp_port() if listen_broadcast else None
         self._scn, self._seed, self._window = scn, seed, window
