@@ -974,6 +974,7 @@ class Phases(NamedTuple):
     order: np.ndarray  # phases, best first
     order2: np.ndarray  # phases by dcorr
     merged: np.ndarray  # int64[2 * MAX_PHASES]
+    offset: np.ndarray  # float64[MAX_PHASES]: each phase's start from s - 1 (_phase_offsets)
 
 
 class Slicer(NamedTuple):
@@ -987,6 +988,7 @@ class Slicer(NamedTuple):
     bits: np.ndarray  # uint8[112]: the decisions of the last look
     bits_new: np.ndarray
     fixpos: np.ndarray  # int64[2]: the bits a repair flipped
+    spill: np.ndarray  # float64[2]: (0, the spill a look takes off), indexed by a decision
 
 
 class StartMemo(NamedTuple):
@@ -1026,14 +1028,16 @@ def _phases() -> Phases:
     return Phases(np.empty(MAX_PHASES, np.float64), np.zeros(MAX_PHASES, np.float64),
                   np.zeros(MAX_PHASES, np.float64), np.empty(MAX_PHASES, np.bool_),
                   np.zeros(MAX_PHASES, np.bool_), np.empty(MAX_PHASES, np.int64),
-                  np.empty(MAX_PHASES, np.int64), np.empty(2 * MAX_PHASES, np.int64))
+                  np.empty(MAX_PHASES, np.int64), np.empty(2 * MAX_PHASES, np.int64),
+                  np.zeros(MAX_PHASES, np.float64))
 
 
 @njit(cache=True, error_model="numpy")
 def _slicer() -> Slicer:
     return Slicer(np.zeros(14, np.uint8), np.zeros(14, np.uint8), np.zeros(112, np.float64),
                   np.zeros(112, np.float64), np.zeros(112, np.float64),
-                  np.zeros(112, np.uint8), np.zeros(112, np.uint8), np.full(2, -1, np.int64))
+                  np.zeros(112, np.uint8), np.zeros(112, np.uint8), np.full(2, -1, np.int64),
+                  np.zeros(2, np.float64))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1047,6 +1051,21 @@ def _start_memo() -> StartMemo:
 def _phase_t0(s: int, ph: int, n_phases: int) -> float:
     # Phase ph of a stage-1 hit at sample s: n_phases starts over [s - 1, s + 2).
     return s - 1.0 + 3.0 * ph / n_phases
+
+
+@njit(cache=True, error_model="numpy")
+def _phase_offsets(n_phases: int, out: np.ndarray) -> None:
+    # out[ph]: the division in _phase_t0, once per call instead of once per phase tested
+    # (a division heads each phase's chain of dependent operations).
+    for ph in range(n_phases):
+        out[ph] = 3.0 * ph / n_phases
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _phase_at(s: int, ph: int, offset: np.ndarray) -> float:
+    # _phase_t0(s, ph, n_phases) read from its _phase_offsets: the same float, operation for
+    # operation ((s - 1.0) + 3.0 * ph / n_phases).
+    return s - 1.0 + offset[np.uint64(ph)]
 
 
 @njit(cache=True, error_model="numpy")
@@ -1221,12 +1240,12 @@ def _pulse_sum_passes(m: np.ndarray, s: int, w: np.ndarray, acc: np.ndarray,
 
 @njit(cache=True, error_model="numpy")
 def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
-                   p: KernelParams) -> bool:
+                   p: KernelParams, offset: np.ndarray) -> bool:
     # Most hits are noise: a quarter of the phases with thresholds eased by `coarse` must
     # show a preamble before all are tested (the tests are smooth in the phase, so a
     # passing phase has a passing neighbour).
     for ph in range(0, p.n_phases, 4):
-        t0 = _phase_t0(s, ph, p.n_phases)
+        t0 = _phase_at(s, ph, offset)
         if t0 < 0.0:
             continue
         pmin, pmean, g, _ = _preamble(c, m, t0, sp)
@@ -1248,7 +1267,7 @@ def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
     dcorr = pt.dcorr
     any_ok = False
     for ph in range(p.n_phases):
-        t0 = _phase_t0(s, ph, p.n_phases)
+        t0 = _phase_at(s, ph, pt.offset)
         okph[ph] = False
         relaxed[ph] = False
         corr[ph] = -1e30
@@ -1372,26 +1391,37 @@ def _spill_look(w: Slicer, nbits: int, spill: float) -> None:
     # Re-slice with the neighbours' spill taken off (the last look's decisions stand for
     # the neighbours) into w.work, w.conf and w.bits (in place: the last look's decision
     # of the bit before is kept aside before it is overwritten).
+    #
+    # The neighbours' decisions are random bits: what each chip loses is read from
+    # w.spill = (0, spill) indexed by the decision, not chosen by a branch (LLVM kept two
+    # branches a bit, each mispredicted half the time). x - 0.0 is x, so every chip, bit and
+    # margin is the one the branches gave, for any spill (inf and NaN too).
     chip_lo = w.chip_lo
     chip_hi = w.chip_hi
     bits = w.bits
     conf = w.conf
     work = w.work
-    before = 1  # the last look's decision of bit j - 1 (none before bit 0)
-    for j in range(nbits):
-        lo = chip_lo[j]
-        hi = chip_hi[j]
-        if j > 0 and before == 0:
-            lo -= spill
-        if j + 1 < nbits and bits[j + 1] == 1:
-            hi -= spill
-        b = 1 if lo > hi else 0
-        before = bits[j]
-        bits[j] = b
-        conf[j] = abs(lo - hi)
-        if j % 8 == 0:
-            work[j >> 3] = 0
-        work[j >> 3] |= np.uint8(b << (7 - (j & 7)))
+    take = w.spill
+    take[0] = 0.0
+    take[1] = spill
+    one = np.uint64(1)
+    last = np.uint64(nbits - 1)
+    before = np.uint64(0)  # 1: the last look's decision of bit j - 1 was 0 (none before bit 0)
+    nxt = np.uint64(bits[0])  # the last look's decision of bit j (then j + 1; 0 past the end)
+    for byte in range(nbits >> 3):  # (nbits is 56 or 112)
+        v = np.uint8(0)
+        for k in range(8):
+            j = np.uint64(byte * 8 + k)
+            cur = nxt
+            nxt = np.uint64(bits[min(j + one, last)]) & np.uint64(j < last)
+            lo = chip_lo[j] - take[before]
+            hi = chip_hi[j] - take[nxt]
+            b = lo > hi
+            before = one - cur
+            bits[j] = b
+            conf[j] = abs(lo - hi)
+            v = (v << np.uint8(1)) | np.uint8(b)
+        work[byte] = v
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -1481,7 +1511,7 @@ def _try_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float, on_t
             continue
         if tried >= limit:
             break
-        t0 = _phase_t0(s, ph, p.n_phases)
+        t0 = _phase_at(s, ph, pt.offset)
         tried += 1
         nbits = _slice_phase(c, m, t0, sp, p.isi * plev[ph] * half, fix_df, w.chip_lo,
                              w.chip_hi, w.msg)
@@ -1523,7 +1553,7 @@ def _try_sample_starts(m: np.ndarray, s: int, nl: float, busy_end: float, on_tai
     tc = -1.0
     for oi in range(p.n_phases):
         if pt.okph[pt.order[oi]]:
-            tc = _phase_t0(s, pt.order[oi], p.n_phases)
+            tc = _phase_at(s, pt.order[oi], pt.offset)
             break
     for i0 in (int(math.floor(tc)), int(math.floor(tc)) + 1, int(math.floor(tc)) - 1):
         if tc < 0.0 or i0 < 0 or i0 + 16 + 226 >= n:
@@ -1693,6 +1723,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     back_own = np.zeros((112, 2), np.int64)  # the sequence fit's back-pointers and bits
     seq_own = np.zeros(112, np.int64)
     memo_own = _start_memo()
+    _phase_offsets(p.n_phases, pt_own.offset)
     pt = borrowed(pt_own)
     w = borrowed(w_own)
     best = borrowed(best_own)
@@ -1745,7 +1776,8 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
                                           pulse_k * nl - rel * abs(pulse_k * nl) - slack)):
             s += 1
             continue
-        if not on_tail and p.coarse > 0.0 and not _coarse_phases(c, m, s, sp, nl, p):
+        if (not on_tail and p.coarse > 0.0
+                and not _coarse_phases(c, m, s, sp, nl, p, pt.offset)):
             s += 1
             continue
         if not _score_phases(c, m, s, sp, nl, busy_end, soft_lo, soft_hi, p, pt):
