@@ -28,7 +28,7 @@ from pymavlink.dialects.v20.ardupilotmega import (
     MAV_FRAME_GLOBAL_INT,
 )
 
-from mavlink_bridge.geo import Origin, enu_to_geodetic, geodetic_to_enu
+from mavlink_bridge.geo import GeodeticTrack, Origin, geodetic_to_enu
 from mavlink_bridge.sim import kinematics as kin
 from mavlink_bridge.sim.kinematics import Limits  # the field `kin` shadows the module in the class
 from mavlink_bridge.sim.mission_store import (
@@ -138,6 +138,7 @@ class Autopilot:
         self._descent_override: float | None = None
         self._jumps: dict[int, int] = {}
         self._hold: tuple[float, float, float] | None = None
+        self._geo = GeodeticTrack(self.home)  # snapshots convert every step: anchored
         self._guided: tuple[float, float, float] | None = None
         self._escape: tuple[float, float, float] | None = None  # AVOID_ADSB's target
         self._rtl_phase = ""
@@ -194,8 +195,9 @@ class Autopilot:
 
     def geodetic(self) -> tuple[float, float, float]:
         """Current latitude, longitude (deg) and altitude above MSL (m)."""
-        lla = enu_to_geodetic([[self.kin.e_m, self.kin.n_m, self.kin.u_m]], self.home)[0]
-        return float(lla[0]), float(lla[1]), float(lla[2])
+        if self._geo.origin != self.home:  # a new home: a new frame
+            self._geo = GeodeticTrack(self.home)
+        return self._geo.to_geodetic(self.kin.e_m, self.kin.n_m, self.kin.u_m)
 
     def snapshot(self) -> SimState:
         """A frozen copy of the state."""
