@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from types import ModuleType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 # pymavlink picks MAVLink 1 or 2 at import, from this variable; set it before the import so
 # the `mission_type` extension fields go on the wire.
@@ -144,6 +144,31 @@ class Subscription:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Listener(Subscription):
+    """A function called with each received message of some types, on the link's reader
+    thread: for what must keep pace with the vehicle's stream whatever the caller's own
+    thread is doing (a blocking mission transfer). It must be quick; an exception it raises
+    is counted (`errors`), logged the first time and every 1000th, and the reader goes on."""
+
+    def __init__(self, link: MavLink, types: Iterable[str],
+                 fn: Callable[[MAVLink_message], None]):
+        super().__init__(link, types, maxsize=1)
+        self._fn = fn
+        self.errors = 0
+
+    def put(self, msg: MAVLink_message) -> None:
+        try:
+            self._fn(msg)
+        except Exception:  # the reader thread serves every other subscriber too
+            self.errors += 1
+            if self.errors == 1 or self.errors % 1000 == 0:  # not a traceback per message
+                log.exception("listener for %s failed (%d so far)",
+                              "/".join(sorted(self.types)), self.errors)
+
+
+S = TypeVar("S", bound=Subscription)
 
 
 class MavLink:
@@ -372,7 +397,14 @@ class MavLink:
 
     def subscribe(self, types: Iterable[str], maxsize: int = 10000) -> Subscription:
         """Receive every later message of these types (use as a context manager)."""
-        sub = Subscription(self, types, maxsize)
+        return self._add(Subscription(self, types, maxsize))
+
+    def listen(self, types: Iterable[str], fn: Callable[[MAVLink_message], None]) -> Listener:
+        """Call fn with every later message of these types, on the reader thread (close() the
+        returned Listener to stop)."""
+        return self._add(Listener(self, types, fn))
+
+    def _add(self, sub: S) -> S:
         with self._subs_lock:
             self._subs.append(sub)
         return sub

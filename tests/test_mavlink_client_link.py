@@ -235,3 +235,34 @@ def test_a_lagging_subscription_stays_bounded():
             sub.close()
     finally:
         v.stop()
+
+
+def test_a_listener_runs_on_the_reader_and_its_failure_stops_nothing():
+    v = ScriptedVehicle().start()
+    try:
+        with MavLink.open(v.conn_str, wait_heartbeat_s=5) as link:
+            got: list[str] = []
+            threads: set[str] = set()
+
+            def fail(msg) -> None:
+                raise ValueError("a bad listener")
+
+            def keep(msg) -> None:
+                got.append(msg.get_type())
+                threads.add(threading.current_thread().name)
+
+            bad = link.listen(["HEARTBEAT"], fail)
+            good = link.listen(["HEARTBEAT"], keep)
+            sub = link.subscribe(["HEARTBEAT"])
+            # The main thread is busy elsewhere (it never reads): the listener is fed anyway.
+            wait_until(lambda: bad.errors >= 2 and len(got) >= 2, 20, "two heartbeats")
+            assert sub.get(5) is not None  # the queue beside it still fills
+            assert threading.current_thread().name not in threads
+            n = len(got)
+            good.close()
+            wait_until(lambda: bad.errors >= 4, 20, "more heartbeats")
+            assert len(got) <= n + 1  # closed: at most one in flight when it was closed
+            bad.close()
+            sub.close()
+    finally:
+        v.stop()
