@@ -18,7 +18,11 @@ from dataclasses import dataclass, field
 from typing import TextIO
 
 import numpy as np
-from pymavlink.dialects.v20.ardupilotmega import MISSION_STATE_ACTIVE, MISSION_STATE_COMPLETE
+from pymavlink.dialects.v20.ardupilotmega import (
+    MISSION_STATE_ACTIVE,
+    MISSION_STATE_COMPLETE,
+    MAVLink_message,
+)
 
 from adsb.decode.track import TrafficTable
 from adsb.encode.schedule import ScheduledFrame
@@ -290,6 +294,9 @@ class Service:
             return
         self.link = link
         self._telemetry = link.subscribe(TELEMETRY)
+        # ADS-B OUT from the reader thread: squitters keep their DO-260B rates while this
+        # loop is busy (an in-flight upload holds it for seconds over a radio link).
+        link.listen(["GLOBAL_POSITION_INT"], self._ownship_state)
         self.readiness = ReadinessMonitor(link)
         self.missions = MissionClient(link)
         if m.forward_adsb:
@@ -414,6 +421,15 @@ class Service:
             self.broadcast_counts.update(b.uav_counts)
             self.relayed.update(b.traffic, self.now_s())
 
+    def _ownship_state(self, msg: MAVLink_message) -> None:
+        """One GLOBAL_POSITION_INT to ADS-B OUT (on the link's reader thread)."""
+        t = self._mono() - self._t_start
+        # On a shared simulated channel every transmitter keeps the one clock.
+        ship_t = self._clock() if self._clock is not None else t
+        self.ownship.update(ownstate_from_global_position(
+            msg, self.cfg.ownship.icao, self.cfg.ownship.callsign, ship_t,
+            category=int(self.cfg.ownship.emitter[1])))
+
     def _telemetry_in(self) -> None:
         link = self.link
         if link is None:
@@ -443,11 +459,6 @@ class Service:
                 route, layout = None, None
             if kind == "GLOBAL_POSITION_INT":
                 t = self._mono() - self._t_start
-                # On a shared simulated channel every transmitter keeps the one clock.
-                ship_t = self._clock() if self._clock is not None else t
-                self.ownship.update(ownstate_from_global_position(
-                    msg, self.cfg.ownship.icao, self.cfg.ownship.callsign, ship_t,
-                    category=int(self.cfg.ownship.emitter[1])))
                 lla = [msg.lat / 1e7, msg.lon / 1e7, msg.alt / 1000.0]
                 self.vehicle_m = geodetic_to_enu(lla, self.origin)[0]
                 if self.forwarder is not None:

@@ -238,8 +238,9 @@ def test_ssp_window_reroutes_the_tail_when_a_cell_fills_up(three_by_two):
 
 @contextmanager
 def _service_behind_relay(capture, tmp_path, speedup: float, broadcast_port: int | None = None,
-                          timeout_s: float = 0.8):
-    """A vehicle on UDP, a relay that can cut the radio link, and the service flying through it."""
+                          timeout_s: float = 0.8, ownship_sink=None):
+    """A vehicle on UDP, a relay that can cut the radio link, and the service flying through it
+    (its own-ship frames to ownship_sink when given)."""
     from lossy_relay import LossyRelay
 
     v = SimVehicle("udpin:127.0.0.1:0", DEMO_ORIGIN.lat_deg, DEMO_ORIGIN.lon_deg, 0.0,
@@ -250,7 +251,7 @@ def _service_behind_relay(capture, tmp_path, speedup: float, broadcast_port: int
     doc["mavlink"] = {"connection": f"udpout:127.0.0.1:{relay.port}", "timeout_s": timeout_s}
     if broadcast_port is not None:
         doc["broadcast"] = {"listen": f"udp:127.0.0.1:{broadcast_port}"}
-    svc = Service(parse_config(doc), tty=False, exit_when_done=True)
+    svc = Service(parse_config(doc), tty=False, exit_when_done=True, ownship_sink=ownship_sink)
     svc.start()
     t = threading.Thread(target=svc.run, daemon=True)
     t.start()
@@ -300,8 +301,11 @@ def test_a_failed_in_flight_update_is_sent_again_and_the_vehicle_resumes(capture
 
     bport = free_port(socket.SOCK_DGRAM)
     requests = {mav2.MAVLINK_MSG_ID_MISSION_REQUEST, mav2.MAVLINK_MSG_ID_MISSION_REQUEST_INT}
+    sent: list[float] = []  # when each own-ship frame was scheduled (monotonic)
     with _service_behind_relay(capture, tmp_path, speedup=3.0, broadcast_port=bport,
-                               timeout_s=2.5) as (v, relay, svc):
+                               timeout_s=2.5,
+                               ownship_sink=lambda f: sent.append(time.monotonic())) as (
+                                   v, relay, svc):
         wait_until(lambda: svc.started and svc.next_index >= 1, 60, "the flight to begin")
         route = svc.route
         assert route is not None
@@ -310,9 +314,17 @@ def test_a_failed_in_flight_update_is_sent_again_and_the_vehicle_resumes(capture
         assert box is not None
         relay.block_down = requests  # the vehicle's item requests never reach the service
         send_broadcast("127.0.0.1", bport, encode_broadcast({"gs-bird-1": box}))
+        wait_until(lambda: v.autopilot.mode == "LOITER", 60, "the update's hold")
+        held_at = time.monotonic()
         wait_until(lambda: any("in-flight update failed" in e for e in svc.record.events), 60,
                    "the in-flight update to fail")
+        failed_at = time.monotonic()
         assert v.autopilot.mode == "LOITER"  # the update's hold, and nothing resumed it yet
+        # While the loop waited on the vehicle's requests, ADS-B OUT went on (fed from the
+        # link's reader thread): DO-260B's airborne position and velocity at 2 Hz each.
+        during = [t for t in sent if held_at + 0.5 <= t <= failed_at]
+        assert failed_at - held_at > 3.0
+        assert len(during) >= 2.0 * (failed_at - held_at - 0.5), (len(during), failed_at - held_at)
         relay.block_down = set()
         wait_until(lambda: any("in-flight update taken on try" in e for e in svc.record.events),
                    60, "the update to be sent again and taken")
