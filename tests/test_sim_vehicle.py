@@ -214,22 +214,47 @@ def test_lost_and_out_of_order_items_are_re_requested(sim):
     assert g.wait("MISSION_ACK", 2).type == 0
 
 
-def test_silent_ground_station_gets_cancelled_and_old_plan_stays(sim):
-    v, g = sim
-    assert upload(g, items_for(v))[0].type == 0
-    before = v.mission
+def _silent_upload(v: SimVehicle, g: Gcs, wait_s: float) -> tuple[int, float]:
+    """Start an upload and send no item: the requests seen and the seconds until the ACK."""
     g.mav.mission_count_send(1, 1, 3, 0)
     t0 = time.monotonic()
     seen = 0
     while True:
-        m = g.wait(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], 4)
+        m = g.wait(["MISSION_REQUEST", "MISSION_REQUEST_INT", "MISSION_ACK"], wait_s)
         assert m is not None
         if m.get_type() == "MISSION_ACK":
             break
         seen += 1
     assert m.type == M.MAV_MISSION_OPERATION_CANCELLED
-    assert seen == 6  # the request and 5 retries
-    assert 1.2 < time.monotonic() - t0 < 4.0
+    return seen, time.monotonic() - t0
+
+
+def test_silent_ground_station_gets_cancelled_and_old_plan_stays():
+    # The mission protocol's timings when given: 5 re-requests 250 ms apart, then cancel.
+    v = vehicle(item_timeout_s=0.25)
+    g = Gcs(f"tcp:{v.address[0]}:{v.address[1]}")
+    try:
+        assert g.wait("HEARTBEAT", 5) is not None
+        assert upload(g, items_for(v))[0].type == 0
+        before = v.mission
+        seen, took_s = _silent_upload(v, g, 4)
+        assert seen == 6  # the request and 5 retries
+        assert 1.2 < took_s < 4.0
+        assert v.mission == before
+    finally:
+        g.close()
+        v.stop()
+
+
+def test_an_ardupilot_vehicle_waits_8_s_for_a_silent_ground_station(sim):
+    # ArduPilot's own timings (its MissionItemProtocol): a request again every second, and
+    # the upload cancelled 8 s after the count (or the last item) came.
+    v, g = sim
+    assert upload(g, items_for(v))[0].type == 0
+    before = v.mission
+    seen, took_s = _silent_upload(v, g, 4)
+    assert 8 <= seen <= 10, seen
+    assert 7.9 < took_s < 12.0
     assert v.mission == before
 
 

@@ -1,9 +1,10 @@
 """The vehicle side of the MAVLink mission protocol (upload, download, clear, set current).
 
 Follows the MAVLink mission-protocol rules: the vehicle drives an upload by requesting each
-item in turn, re-requests on a 250 ms item timeout up to 5 times and then cancels, drops and
-re-requests out-of-order items, and only replaces the held plan once the last item is in and
-accepted. Downloads are served statelessly, so repeated or re-ordered requests just work.
+item in turn, re-requests on a 250 ms item timeout up to 5 times and then cancels (or, as the
+vehicle sets it for its flavor, re-requests and cancels on the autopilot's own timings), drops
+and re-requests out-of-order items, and only replaces the held plan once the last item is in
+and accepted. Downloads are served statelessly, so repeated or re-ordered requests just work.
 """
 
 from __future__ import annotations
@@ -50,6 +51,10 @@ log = logging.getLogger(__name__)
 KNOWN_COMMANDS = mav_enum("MAV_CMD")
 ITEM_TIMEOUT_S = 0.25  # mission protocol: timeout for mission items
 MAX_RETRIES = 5  # mission protocol: maximum retries
+# What the autopilots do instead (their MissionItemProtocol / mavlink_mission sources):
+# ArduPilot re-requests an item after 1 s (plus its stream slow-down) and cancels an upload
+# 8 s after the last item came; PX4 re-requests after 250 ms and cancels after 5 s.
+UPLOAD_TIMING_S = {"ardupilot": (1.0, 8.0), "px4": (0.25, 5.0)}  # (re-request, cancel)
 
 
 @dataclass
@@ -61,6 +66,7 @@ class _Upload:
     items: list[MissionItem] = field(default_factory=list)
     deadline_s: float = 0.0
     retries_left: int = MAX_RETRIES
+    last_item_s: float = 0.0  # when the last item (or the count) came
 
     @property
     def expected(self) -> int:
@@ -83,6 +89,7 @@ class MissionServer:
         request_kind: str = "int",
         item_timeout_s: float = ITEM_TIMEOUT_S,
         retries: int = MAX_RETRIES,
+        cancel_after_s: float | None = None,
         answer_uploads: bool = True,
         upload_refusal: Callable[[], int | None] = lambda: None,
     ) -> None:
@@ -99,6 +106,9 @@ class MissionServer:
         self.request_kind = request_kind
         self.item_timeout_s = item_timeout_s
         self.retries = retries
+        # Given: re-request every item_timeout_s and cancel cancel_after_s after the last item
+        # (an autopilot's way); None: cancel after `retries` re-requests (the protocol's).
+        self.cancel_after_s = cancel_after_s
         self.answer_uploads = answer_uploads  # False: a vehicle that never acks (fault tests)
         self.upload_refusal = upload_refusal  # a MAV_MISSION_RESULT refusing MISSION_COUNT now
         self._upload: _Upload | None = None
@@ -145,7 +155,8 @@ class MissionServer:
         up = self._upload
         if up is None or now_s < up.deadline_s:
             return
-        if up.retries_left <= 0:
+        if (up.retries_left <= 0 if self.cancel_after_s is None
+                else now_s - up.last_item_s >= self.cancel_after_s):
             log.warning(
                 "mission upload from %s timed out at item %d of %d; cancelled",
                 up.partner, up.expected, up.count,
@@ -215,8 +226,8 @@ class MissionServer:
             self.on_change(mission_type)
             self._ack(partner, MAV_MISSION_ACCEPTED, mission_type)
             return
-        self._upload = _Upload(partner, mission_type, count, self.request_kind)
-        self._upload.retries_left = self.retries
+        self._upload = _Upload(partner, mission_type, count, self.request_kind,
+                               retries_left=self.retries, last_item_s=now_s)
         self._request(self._upload, now_s)
 
     def _on_item(self, msg: MAVLink_message, now_s: float) -> None:
@@ -253,6 +264,7 @@ class MissionServer:
             return
         up.items.append(item)
         up.retries_left = self.retries
+        up.last_item_s = now_s
         if up.expected < up.count:
             self._request(up, now_s)
             return

@@ -40,7 +40,7 @@ from mavlink_bridge.sim.autopilot import (
     CommandRefused,
     SimState,
 )
-from mavlink_bridge.sim.mission_server import MissionServer, home_mission_item
+from mavlink_bridge.sim.mission_server import UPLOAD_TIMING_S, MissionServer, home_mission_item
 from mavlink_bridge.sim.mission_store import (
     MissionItem,
     MissionStore,
@@ -94,7 +94,7 @@ class SimVehicle:
         speed_m_s: float | None = None,
         params: dict[str, float] | None = None,
         answer_missions: bool = True,
-        item_timeout_s: float = 0.25,
+        item_timeout_s: float | None = None,
         adsb_out: AdsbOut | None = None,
         rates_hz: dict[str, float] | None = None,
         ready_after_s: float = DEFAULT_READY_AFTER_S,
@@ -161,7 +161,11 @@ class SimVehicle:
             on_change=lambda mission_type: self.autopilot.sync_plan(),
             upload_refusal=self._upload_refusal,
             request_kind=kind,
-            item_timeout_s=item_timeout_s,
+            # The flavor's own re-request and cancel timings unless item_timeout_s is given
+            # (then the protocol's: 5 re-requests that far apart, then cancel).
+            item_timeout_s=UPLOAD_TIMING_S[flavor][0] if item_timeout_s is None
+            else item_timeout_s,
+            cancel_after_s=UPLOAD_TIMING_S[flavor][1] if item_timeout_s is None else None,
             answer_uploads=answer_missions,
         )
         self.telemetry = Telemetry(self._mav, flavor, system_id, self._mission_total)
