@@ -19,6 +19,7 @@ from pymavlink.dialects.v20.ardupilotmega import (
     MAV_COLLISION_THREAT_LEVEL_HIGH,
     MAV_COLLISION_THREAT_LEVEL_LOW,
     MAV_COLLISION_THREAT_LEVEL_NONE,
+    MAV_LANDED_STATE_TAKEOFF,
 )
 from sim_boot import booted
 
@@ -182,24 +183,34 @@ def intruder_aircraft(p_enu: np.ndarray, v_enu: np.ndarray, now_s: float) -> Air
                     category=0xB6, last_seen_s=now_s, last_pos_s=now_s)
 
 
-def fly_head_on(enabled: bool) -> tuple[float, list[str], int]:
+def booted_vehicle(params: dict[str, float]) -> SimVehicle:
+    return booted(SimVehicle("tcpin:127.0.0.1:0", ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m,
+                             SPEEDUP, params=params).start())
+
+
+def start_mission(link: MavLink, alt_m: float) -> None:
+    """Upload a mission east at alt_m, arm in GUIDED and start it in AUTO."""
+    items = build_mission([[0, 0, alt_m], [300, 0, alt_m]], ORIGIN)
+    MissionClient(link).upload(items, verify=True)
+    commands.set_mode(link, "GUIDED")
+    commands.arm(link)
+    commands.set_mode(link, "AUTO")
+    commands.mission_start(link)
+
+
+def fly_head_on(enabled: bool) -> tuple[float, list[str], int, list[tuple[float, str, bool]]]:
     """Fly east at 20 m; an intruder comes the other way 1.5 m to the side. Returns the
-    closest the two came, the modes the vehicle flew and the COLLISION messages heard."""
+    closest the two came, the modes the vehicle flew, the COLLISION messages heard and the
+    vehicle's own log of its mode changes."""
     params = {"ADSB_TYPE": 1, "AVD_ENABLE": int(enabled), "AVD_F_ACTION": 3,
               "AVD_F_RCVRY": 1, **UAV_SCALE}
-    v = booted(SimVehicle("tcpin:127.0.0.1:0", ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m,
-                          SPEEDUP, params=params).start())
+    v = booted_vehicle(params)
     closest = math.inf
     modes: list[str] = []
     collisions = 0
     try:
         with MavLink.open(f"tcp:127.0.0.1:{v.address[1]}", wait_heartbeat_s=10) as link:
-            items = build_mission([[0, 0, 20], [300, 0, 20]], ORIGIN)
-            MissionClient(link).upload(items, verify=True)
-            commands.set_mode(link, "GUIDED")
-            commands.arm(link)
-            commands.set_mode(link, "AUTO")
-            commands.mission_start(link)
+            start_mission(link, 20.0)
             deadline = time.monotonic() + 120
             while v.state.e_m < 40.0 or v.state.u_m < 19.0:
                 assert time.monotonic() < deadline, v.state
@@ -230,19 +241,61 @@ def fly_head_on(enabled: bool) -> tuple[float, list[str], int]:
             heard.close()
     finally:
         v.stop()
-    return closest, modes, collisions
+    return closest, modes, collisions, v.mode_log
 
 
 def test_a_head_on_intruder_is_avoided_and_the_mission_resumes():
-    closest, modes, collisions = fly_head_on(enabled=True)
+    closest, modes, collisions, log = fly_head_on(enabled=True)
     print(f"avoidance on: closest {closest:.1f} m, modes {modes}, {collisions} COLLISION")
     assert "AVOID_ADSB" in modes and modes[-1] == "AUTO"
     assert collisions >= 1
     assert closest > 8.0
+    # The vehicle's mode log says who changed the mode: the commands, then the avoidance
+    # taking AVOID_ADSB and (AVD_F_RCVRY 1) giving AUTO back, once or more, in time order.
+    by_whom = [(mode, by) for _, mode, by in log]
+    assert by_whom[:2] == [("GUIDED", False), ("AUTO", False)]
+    rest = by_whom[2:]
+    assert rest and len(rest) % 2 == 0
+    assert rest == [("AVOID_ADSB", True), ("AUTO", True)] * (len(rest) // 2)
+    assert [t for t, _, _ in log] == sorted(t for t, _, _ in log)
 
 
 def test_without_avd_enable_the_same_intruder_passes_within_two_metres():
-    closest, modes, collisions = fly_head_on(enabled=False)
+    closest, modes, collisions, _ = fly_head_on(enabled=False)
     print(f"avoidance off: closest {closest:.1f} m, modes {modes}")
     assert modes == ["AUTO"] and collisions == 0
     assert closest < 2.0
+
+
+def test_a_vehicle_taking_off_avoids_traffic_over_its_pad():
+    # ArduCopter acts in every mode but LAND once off the ground, its takeoff too: a fleet
+    # run had a UAV climb from its pad into the one flying over it (1.9 m), its avoidance
+    # idle until it was "in the air".
+    params = {"ADSB_TYPE": 1, "AVD_ENABLE": 1, "AVD_F_ACTION": 3, "AVD_F_RCVRY": 3,
+              **UAV_SCALE}
+    v = booted_vehicle(params)
+    took: list[tuple[str, int]] = []
+    try:
+        with MavLink.open(f"tcp:127.0.0.1:{v.address[1]}", wait_heartbeat_s=10) as link:
+            start_mission(link, 30.0)
+            deadline = time.monotonic() + 60
+            sent_at = -1.0
+            # Traffic hovering 3 m east of the pad at 30 m, where the takeoff climbs to.
+            hover = np.array([3.0, 0.0, 30.0])
+            before = v.state
+            while (s := v.state).mode != "AVOID_ADSB":
+                before = s
+                if s.t_s - sent_at >= 0.5:
+                    fields = adsb_vehicle_fields(intruder_aircraft(hover, np.zeros(3), s.t_s),
+                                                 s.t_s)
+                    assert fields is not None
+                    link.send(fields.to_message(link.mav))
+                    sent_at = s.t_s
+                assert time.monotonic() < deadline, s
+                time.sleep(0.01)
+            took.append((before.mode, before.landed_state))
+    finally:
+        v.stop()
+    # The state just before: the takeoff of its AUTO mission, still climbing.
+    assert took == [("AUTO", MAV_LANDED_STATE_TAKEOFF)]
+    assert 0.5 < before.rel_alt_m < 29.0

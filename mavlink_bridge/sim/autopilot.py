@@ -9,6 +9,7 @@ when armed on the ground) and "px4" (PX4 main/sub modes, no home item, MISSION m
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field, replace
 
 from pymavlink.dialects.v20.ardupilotmega import (
@@ -50,6 +51,7 @@ SEV_CRITICAL, SEV_WARNING, SEV_NOTICE, SEV_INFO = 2, 4, 5, 6
 
 FORCE_MAGIC = 21196  # param2 of COMPONENT_ARM_DISARM that skips checks
 SUBSTEP_S = 0.05
+MODE_LOG_MAX = 256  # mode changes kept (Autopilot.mode_log): a flight's, never a day's
 
 
 class CommandRefused(Exception):
@@ -125,6 +127,9 @@ class Autopilot:
     current_seq: int = 0
     flight_time_s: float = 0.0
     boot: Boot = field(default_factory=Boot)
+    # (t_s, mode, by_avoidance) of each mode change, the last MODE_LOG_MAX of them
+    mode_log: deque[tuple[float, str, bool]] = field(
+        default_factory=lambda: deque(maxlen=MODE_LOG_MAX))
 
     def __post_init__(self) -> None:
         if self.flavor not in ("ardupilot", "px4"):
@@ -388,6 +393,7 @@ class Autopilot:
             raise CommandRefused(f"Mode change to {mode} failed: requires position", 4)
         previous = self.mode
         self.mode = mode
+        self.mode_log.append((self.t_s, mode, by_avoidance))
         self._hold = (self.kin.e_m, self.kin.n_m, self.kin.u_m)
         self._rtl_phase = ""
         if previous == "AUTO" and self.mission_state == ACTIVE:

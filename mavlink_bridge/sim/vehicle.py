@@ -26,6 +26,8 @@ from pymavlink.dialects.v20.ardupilotmega import (
     MAV_COLLISION_ACTION_REPORT,
     MAV_COLLISION_SRC_ADSB,
     MAV_COLLISION_THREAT_LEVEL_HIGH,
+    MAV_LANDED_STATE_ON_GROUND,
+    MAV_LANDED_STATE_UNDEFINED,
     MAV_MISSION_TYPE_MISSION,
 )
 
@@ -35,7 +37,6 @@ from mavlink_bridge.sim.adsb_in import Traffic, TrafficList
 from mavlink_bridge.sim.autopilot import (
     ACTIVE,
     FORCE_MAGIC,
-    IN_AIR,
     Autopilot,
     CommandRefused,
     SimState,
@@ -204,6 +205,13 @@ class SimVehicle:
         """The mission as held (seq 0 as uploaded; ArduPilot serves home there)."""
         with self._state_lock:
             return self.store.items(MAV_MISSION_TYPE_MISSION)
+
+    @property
+    def mode_log(self) -> list[tuple[float, str, bool]]:
+        """(sim t_s since boot, mode, by its ADS-B avoidance) of each mode change, the last
+        MODE_LOG_MAX."""
+        with self._state_lock:
+            return list(self.autopilot.mode_log)
 
     @contextmanager
     def locked(self) -> Iterator[Autopilot]:
@@ -573,8 +581,9 @@ class SimVehicle:
                 or int(p.get("ADSB_TYPE")) != 1 or now - self._avoid_at < self.avoid_period_s):
             return
         self._avoid_at = now
-        if not ap.armed or ap.landed_state != IN_AIR:
-            return  # ArduCopter takes no action on the ground
+        if not ap.armed or ap.landed_state in (MAV_LANDED_STATE_UNDEFINED,
+                                               MAV_LANDED_STATE_ON_GROUND):
+            return  # on the ground (ArduCopter disarms there); taking off and landing it acts
         k = ap.kin
         obstacles = avoidance.obstacles_from_traffic(self.adsb_in.current(now), ap.home, now,
                                                      self.speedup)
