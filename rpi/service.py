@@ -99,6 +99,9 @@ class Record:
     plan_time_s: float = 0.0
     link_drops: int = 0
     outputs_published: int = 0  # frames sent out on the AVR/Beast/SBS/JSON outputs
+    # (start, seconds) of each in-flight update by the service's clock: the vehicle holds
+    # for that long; bounded as track_m is
+    updates_s: deque[tuple[float, float]] = field(default_factory=lambda: deque(maxlen=10_000))
     events: deque[str] = field(default_factory=lambda: deque(maxlen=1000))
 
 
@@ -696,6 +699,11 @@ class Service:
         now = self._mono()
         if now - self.replan_memory.last_s < self.cfg.mission.replan_min_interval_s:
             return
+        if self.next_index == 0:
+            # Still taking off (NAV_TAKEOFF current), maybe still on the pad: ArduPilot
+            # refuses AUTO on the ground past NAV_TAKEOFF ("Auto: Missing Takeoff Cmd"), so
+            # an update now would leave the vehicle holding there. Checked once it flies.
+            return
         route = self.flight.route
         infos: list[ReplanInfo] = []
         cell = route.cell_at(self.next_index)
@@ -748,6 +756,7 @@ class Service:
         items, layout = self._mission(route)
         resume_seq = layout.seq_of(max(1, resume))
         assert self.link is not None  # in flight: the link exists
+        t0 = self._mono()
         try:
             replan_in_flight(self.link, items, resume_seq, client=self.missions)
         except (LinkError, CommandTimeout, RuntimeError) as e:
@@ -760,6 +769,8 @@ class Service:
         if self.replan_memory.pending is not None:
             self.event(f"in-flight update taken on try {self.replan_memory.pending.tries}")
             self.replan_memory.pending = None
+        took_s = self._mono() - t0
+        self.record.updates_s.append((t0, took_s))
         self.flight.route_updated(route, layout)
         self.record.missions_uploaded += 1
         self.record.route = route
@@ -774,7 +785,8 @@ class Service:
         for i in infos:
             self.event(f"re-planned around {i.obstacle_id}: cells {i.cells} changed "
                        f"(waypoints {i.changed_waypoints[:1]}..{i.changed_waypoints[-1:]}), "
-                       f"{i.time_s * 1000:.0f} ms; mission updated, resuming at seq {resume_seq}")
+                       f"{i.time_s * 1000:.0f} ms; mission updated in {took_s:.1f} s, "
+                       f"resuming at seq {resume_seq}")
 
 
 def run_service(cfg: BridgeConfig, check_only: bool = False) -> int:

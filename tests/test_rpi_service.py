@@ -336,6 +336,35 @@ def test_a_failed_in_flight_update_is_sent_again_and_the_vehicle_resumes(capture
                          [box], svc.params.margin_m)
 
 
+def test_a_replan_due_as_the_mission_starts_waits_for_the_takeoff(capture, tmp_path):
+    """The route is checked as the mission starts (SSP's window on the first cell entry, the
+    sudden obstacles). An update then, the vehicle still on its pad, held it in LOITER on the
+    ground: ArduPilot refuses AUTO there past NAV_TAKEOFF ("Auto: Missing Takeoff Cmd"), and
+    the service retried forever (a fleet run had 38 such refusals). The update waits until
+    the takeoff is done."""
+    from rpi.broadcast import encode_broadcast, send_broadcast
+    from rpi.scenario import broadcast_obstacle
+
+    bport = free_port(socket.SOCK_DGRAM)
+    with _service_behind_relay(capture, tmp_path, speedup=6.0, broadcast_port=bport,
+                               timeout_s=2.5) as (v, relay, svc):
+        wait_until(lambda: svc.uploaded, 60, "the upload")
+        assert not svc.started  # the vehicle boots for ~25 sim s before it can arm
+        route = svc.route
+        assert route is not None
+        box = broadcast_obstacle(route.waypoints(), route.offsets()[1:], 3, size_m=4.0,
+                                 margin_m=svc.params.margin_m)
+        assert box is not None
+        send_broadcast("127.0.0.1", bport, encode_broadcast({"gs-bird-0": box}))
+        wait_until(lambda: svc.record.replans, 90, "the re-plan")
+        wait_until(lambda: svc.record.goal_reached, 120, "the goal")
+    assert svc.record.replans[0].obstacle_id == "gs-bird-0"
+    assert not any("in-flight update failed" in e for e in svc.record.events)
+    # The update's hold came in the air, after the takeoff.
+    (t_hold,) = [t for t, m, _ in v.mode_log if m == "LOITER"]
+    assert t_hold > min(t for t, m, _ in v.mode_log if m == "AUTO")
+
+
 def test_file_replay_can_be_paced_like_a_live_dongle(capture):
     secs = capture.stat().st_size / 2 / 2_400_000
     a = AdsbIn(RadioConfig(source="file", file=capture, rate_hz=2_400_000.0, realtime=True))
