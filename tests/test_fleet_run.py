@@ -16,10 +16,10 @@ from rpi.fleet.node import node_config
 from rpi.fleet.run import FleetOptions, FleetRun, run_fleet
 from rpi.fleet.scenario import build_scenario, pads
 
-# 4 UAVs launched within 5 sim s, flown 10x real time for 120 sim s: every vehicle boots
+# 4 UAVs launched within 5 sim s, flown 5x real time for 120 sim s: every vehicle boots
 # (ArduPilot-like: ~25 sim s before it can arm), takes off and flies part of its route.
 # Both receiver modes: the ground station's broadcast and an antenna on every UAV.
-SMALL = dict(uavs=4, seed=3, launch_window_s=5.0, speedup=10.0, duration_s=120.0, window="on",
+SMALL = dict(uavs=4, seed=3, launch_window_s=5.0, speedup=5.0, duration_s=120.0, window="on",
              receivers="both")
 
 
@@ -37,7 +37,7 @@ def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path
         assert u.planned_m is not None and len(u.planned_m) >= 2  # a mission was uploaded
         assert len(u.flown_t_s) > 5  # it took off and was sampled in the air
     q = rec.squitters["ground"]
-    assert q.heard > 200  # ~1.3 a UAV a sim second at 10x: 20 Hz wall telemetry caps it
+    assert q.heard > 200  # ~1.3 a UAV a sim second (at 5x it steps and streams at 10 Hz wall)
     assert q.decoded_share > 0.95
     on = rec.squitters["onboard"]  # each UAV hears the 3 others (not itself)
     assert on.heard > 2 * q.heard and on.decoded_share > 0.9
@@ -60,6 +60,12 @@ def test_small_fleet_flies_through_the_channel(small_run: tuple[list, list, Path
     mem = run["memory"]  # the fleet's and the channel's resident memory, every 10 sim s
     assert mem["samples"] >= 10 and 50 < mem["start_mib"] <= mem["peak_mib"] < 4096
     assert all(u["events"] for u in run["uavs"])  # each service's own log of its flight
+    # Each vehicle's mode changes: its service armed it in GUIDED and started AUTO.
+    for u in run["uavs"]:
+        assert [m[1:] for m in u["modes"][:2]] == [["GUIDED", "command"], ["AUTO", "command"]]
+    ups = run["in_flight_updates"]
+    assert ups["count"] == sum(len(u["updates_s"]) for u in run["uavs"])
+    assert ups["count"] == 0 or 0 < ups["median_s"] <= ups["max_s"]
     assert (path.parent / "fleet_occupancy.png").stat().st_size > 10_000
 
 

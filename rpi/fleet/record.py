@@ -43,6 +43,10 @@ class UavTrack:
     avoidance_manoeuvres: int = 0  # ADS-B avoidance actions its vehicle took (AVOID_ADSB)
     traffic_reports: int = 0  # ADSB_VEHICLE messages its vehicle received from its service
     traffic_heard: set[int] = field(default_factory=set)  # the addresses its vehicle kept
+    # (fleet t_s, mode, by its ADS-B avoidance) of each of its vehicle's mode changes
+    modes: list[tuple[float, str, bool]] = field(default_factory=list)
+    # (fleet t_s, sim s it took) of each in-flight update (the vehicle holds meanwhile)
+    updates_s: list[tuple[float, float]] = field(default_factory=list)
 
 
 class ErrorPool:

@@ -74,8 +74,19 @@ def run_report(record: FleetRecord) -> dict[str, Any]:
         "separation": separation(record),
         "conflicts": conflicts(record),
         "memory": memory(record),
+        "in_flight_updates": in_flight_updates(record),
         "uavs": uavs,
     }
+
+
+def in_flight_updates(record: FleetRecord) -> dict[str, Any]:
+    """How long the in-flight updates took (sim s; the vehicle holds on its route meanwhile):
+    their number, median, 95th percentile and longest."""
+    took = np.array([d for u in record.uavs for _, d in u.updates_s], float)
+    if not took.size:
+        return {"count": 0, "median_s": None, "p95_s": None, "max_s": None}
+    return {"count": int(took.size), "median_s": float(np.median(took)),
+            "p95_s": float(np.percentile(took, 95)), "max_s": float(took.max())}
 
 
 # --- max UAVs per cell over time (Figs. 12-13) ---------------------------------------------
@@ -236,6 +247,8 @@ def uav_report(u: UavTrack, index: int, record: FleetRecord) -> dict[str, Any]:
         "time_to_goal_s": None if u.landed_s is None else u.landed_s - u.takeoff_s,
         "replans": len(u.replans), "replan_t_s": [t for t, _ in u.replans],
         "avoidance_manoeuvres": u.avoidance_manoeuvres, "traffic_reports": u.traffic_reports,
+        "modes": [[round(t, 1), m, "avoidance" if by else "command"] for t, m, by in u.modes],
+        "updates_s": [[round(t, 1), round(d, 2)] for t, d in u.updates_s],
         "planned_length_m": path_length_m(u.planned_m) if u.planned_m is not None else None,
         "replanned_length_m": path_length_m(last) if last is not None else None,
         "flown_length_m": path_length_m(flown),

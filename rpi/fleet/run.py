@@ -371,6 +371,9 @@ class FleetRun:
         u.avoidance_manoeuvres = node.vehicle.avoidance.manoeuvres
         u.traffic_reports = node.vehicle.received["ADSB_VEHICLE"]
         u.traffic_heard = set(node.vehicle.adsb_in.heard)
+        u.modes = [(node.started_at_s + t, m, by) for t, m, by in node.vehicle.mode_log]
+        if node.service is not None:
+            u.updates_s = list(node.service.record.updates_s)
         fleet_s, vehicle_s = node.time_kept()
         self._time_kept = (self._time_kept[0] + fleet_s, self._time_kept[1] + vehicle_s)
 
