@@ -23,14 +23,21 @@ from adsb.channel import Burst
 from adsb.decode.track import TrafficTable
 from adsb.encode.schedule import ScheduledFrame
 from adsb.types import Frame
+from mavlink_bridge.geo import geodetic_to_enu
 from planner.airspace import Airspace
 from rpi.broadcast import encode_broadcast, relay_of
 from rpi.fleet.channel_worker import GROUND
+from rpi.fleet.node import FORWARD_RADIUS_M
 from rpi.fleet.scenario import GROUND_M, ORIGIN, FleetScenario
 from rpi.view import aircraft_enu, uav_counts
 
 RELAY_MAX_AGE_S = 10.0  # the ground station relays positions at most this old
 RELAY_PER_DATAGRAM = 200  # aircraft per broadcast datagram (~150 bytes each)
+# Each UAV is relayed the traffic within this of where the ground station last saw it (as
+# TIS-B serves a volume around each client): its service forwards what is within
+# FORWARD_RADIUS_M of the vehicle, and 100 m more covers 10 s of closing at 10 m/s and a
+# picture some seconds old. Fifty services each parsed the whole picture once a second.
+RELAY_RADIUS_M = FORWARD_RADIUS_M + 100.0
 
 
 class Tracks:
@@ -142,18 +149,29 @@ class GroundStation:
         """UAVs per cell from the decoded positions (what it broadcasts)."""
         return uav_counts(self.antenna.table.aircraft(), ORIGIN, self.airspace)
 
-    def broadcast(self, ports: list[int], now_s: float, relay: bool = False) -> np.ndarray:
-        """Send the counts (and with relay the traffic it decoded, positions under
-        RELAY_MAX_AGE_S old, RELAY_PER_DATAGRAM a datagram) to every port."""
+    def broadcast(self, ports: list[tuple[int, int]], now_s: float,
+                  relay: bool = False) -> np.ndarray:
+        """Send the counts to every (port, ICAO of the UAV there); with relay, the traffic it
+        decoded too (positions under RELAY_MAX_AGE_S old, RELAY_PER_DATAGRAM a datagram),
+        to each UAV what is within RELAY_RADIUS_M of it (all of it to a UAV it has not
+        located)."""
         c = self.counts()
         # Every cell, zeros too: a receiver keeps the last count it got for a cell.
-        payloads = [encode_broadcast(uav_counts={str(i + 1): int(v) for i, v in enumerate(c)})]
-        if relay:
-            reports = [r for r in (relay_of(ac, now_s) for ac in self.antenna.table.aircraft())
-                       if r is not None and r.age_s <= RELAY_MAX_AGE_S]
-            payloads += [encode_broadcast(traffic=reports[i:i + RELAY_PER_DATAGRAM])
-                         for i in range(0, len(reports), RELAY_PER_DATAGRAM)]
-        for port in ports:
+        counts = encode_broadcast(uav_counts={str(i + 1): int(v) for i, v in enumerate(c)})
+        reports = [r for r in (relay_of(ac, now_s) for ac in self.antenna.table.aircraft())
+                   if r is not None and r.age_s <= RELAY_MAX_AGE_S] if relay else []
+        where = {r.icao: i for i, r in enumerate(reports)}
+        enu = (geodetic_to_enu([[r.lat_deg, r.lon_deg, r.alt_m] for r in reports], ORIGIN)
+               if reports else np.zeros((0, 3)))
+        for port, icao in ports:
+            payloads = [counts]
+            if reports:
+                k = where.get(icao)
+                near = (reports if k is None else
+                        [reports[j] for j in np.flatnonzero(
+                            np.hypot(*(enu[:, :2] - enu[k, :2]).T) <= RELAY_RADIUS_M)])
+                payloads += [encode_broadcast(traffic=near[i:i + RELAY_PER_DATAGRAM])
+                             for i in range(0, len(near), RELAY_PER_DATAGRAM)]
             for payload in payloads:
                 self.sock.sendto(payload, ("127.0.0.1", port))
                 self.sent += 1

@@ -285,7 +285,7 @@ class FleetRun:
             self._asked_until = horizon
         if "ground" in self.opts.modes and horizon >= self._next_broadcast:
             self._next_broadcast = horizon + 1.0
-            ports = [n.broadcast_port for n in self.nodes
+            ports = [(n.broadcast_port, n.icao) for n in self.nodes
                      if n is not None and n.running and n.broadcast_port is not None]
             self._last_counts = self.ground.broadcast(ports, now, relay=self.opts.avoidance)
         self._track_uploads(now)
