@@ -482,22 +482,25 @@ def replan_in_flight(
     *,
     client: MissionClient | None = None,
     hold: bool = True,
+    verify: bool = True,
 ) -> None:
     """Replace the mission in flight and continue at `resume_seq`, never flying a stale leg.
 
     With `hold` (the default) the vehicle first goes to LOITER, so it stops pursuing the old
-    leg at once; the new mission is uploaded and verified while it holds (ArduPilot writes
-    uploaded items straight into the live mission, so an unheld vehicle could read a mix);
-    MISSION_SET_CURRENT points at `resume_seq`; then AUTO/MISSION resumes, flying from where
-    the vehicle is straight to the new item. Without `hold`, the vehicle keeps flying its old
-    current item until MISSION_SET_CURRENT lands, i.e. for the upload's duration.
+    leg at once; the new mission is uploaded (and with `verify` read back and compared) while
+    it holds (ArduPilot writes uploaded items straight into the live mission, so an unheld
+    vehicle could read a mix); MISSION_SET_CURRENT points at `resume_seq`; then AUTO/MISSION
+    resumes, flying from where the vehicle is straight to the new item. Without `hold`, the
+    vehicle keeps flying its old current item until MISSION_SET_CURRENT lands, i.e. for the
+    upload's duration. Without `verify` the hold is about half as long (the read-back is as
+    many round trips as the upload); the caller then reads the mission back in flight.
     """
     mc = client or MissionClient(link)
     if not 0 <= resume_seq < len(items):
         raise ValueError(f"resume_seq={resume_seq}: the new mission has {len(items)} items")
     if hold:
         set_mode(link, hold_mode_name(link))
-    mc.upload(items, verify=True)
+    mc.upload(items, verify=verify)
     mc.set_current(resume_seq)
     if hold:
         set_mode(link, auto_mode_name(link))

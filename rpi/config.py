@@ -29,6 +29,7 @@ SOURCES = ("rtlsdr", "file", "beast", "avr")
 SINKS = ("iq-file", "avr-file", "tcp-avr", "tcp-beast", "stdout", "none")
 MISSION_FRAMES = ("relative", "global")
 MISSION_ENDS = ("land", "rtl")
+UPDATE_CHECKS = ("flying", "holding")  # mission.check_updates: when an update is read back
 # readsb's standard ports: a network source's default, and our outputs'.
 READSB_PORTS = {"avr": 30002, "sbs": 30003, "beast": 30005}
 
@@ -135,6 +136,10 @@ class MissionConfig:
     plan_after_s: float = 10.0  # listen this long before the first plan (fast file: its end)
     replan_min_interval_s: float = 2.0  # traffic moves every second; do not chase each update
     window: bool = True  # SSP's sliding window on each cell entry; false: the take-off route
+    # An in-flight update is read back "flying" (once the vehicle resumed; a difference holds
+    # it and sends the mission again, read back that time while it holds) or "holding" (before
+    # it resumes: the hold for each update is about twice as long).
+    check_updates: str = "flying"
 
 
 @dataclass(frozen=True)
@@ -478,6 +483,7 @@ def parse_config(doc: dict[str, Any], base: Path | None = None) -> BridgeConfig:
         replan_min_interval_s=mi.number("replan_min_interval_s",
                                         MissionConfig.replan_min_interval_s, 0, 3600),
         window=mi.boolean("window", MissionConfig.window),
+        check_updates=mi.string("check_updates", MissionConfig.check_updates, UPDATE_CHECKS),
     )
     for name in ("start_m", "goal_m"):
         p = getattr(mission, name)

@@ -7,7 +7,8 @@ the vehicle flying it, is it over.
     any --finished--> DONE
 
 After a link drop the vehicle may have rebooted or lost the mission: `link_restored` marks
-an uploaded mission for a check (`verify_pending`), `verified` clears the mark.
+an uploaded mission for a check (`verify_pending`, why in `verify_reason`), as does an
+in-flight update not read back while the vehicle held; `verified` clears the mark.
 
 `ReplanMemory` is what the in-flight re-planning carries from one step to the next.
 """
@@ -43,6 +44,7 @@ class FlightProgress:
     route: Route | None = None
     layout: MissionLayout | None = None  # of the mission the vehicle holds
     verify_pending: bool = False
+    verify_reason: str = ""  # why the check is pending: "after reconnect", ...
 
     @property
     def uploaded(self) -> bool:
@@ -79,11 +81,18 @@ class FlightProgress:
         self._expect("started", Phase.UPLOADED)
         self.phase = Phase.FLYING
 
-    def route_updated(self, route: Route, layout: MissionLayout) -> None:
-        """In flight, the vehicle took a new route's mission."""
+    def route_updated(self, route: Route, layout: MissionLayout, checked: bool = True) -> None:
+        """In flight, the vehicle took a new route's mission (not `checked`: not read back
+        yet, so marked for a check)."""
         self._expect("route updated", Phase.FLYING)
         self.route = route
         self.layout = layout
+        if not checked:
+            self._check("after the in-flight update")
+
+    def _check(self, reason: str) -> None:
+        self.verify_pending = True
+        self.verify_reason = reason
 
     def mission_lost(self) -> None:
         """Before the start, the vehicle no longer holds our mission: upload it again."""
@@ -93,7 +102,7 @@ class FlightProgress:
     def link_restored(self) -> None:
         """The link is back after a drop: check the vehicle's mission if it had ours."""
         if self.uploaded:
-            self.verify_pending = True
+            self._check("after reconnect")
 
     def verified(self) -> None:
         self.verify_pending = False
@@ -124,5 +133,6 @@ class PendingUpdate:
 
     route: Route
     infos: list[ReplanInfo]
+    holding: bool = False  # read back while the vehicle holds (_update_in_flight's check_holding)
     backoff: Backoff = field(default_factory=lambda: Backoff.within(float("inf")))
     tries: int = 1

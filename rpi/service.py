@@ -564,7 +564,8 @@ class Service:
             if pending is not None:
                 if pending.backoff.due():
                     pending.tries += 1
-                    self._update_in_flight(pending.route, pending.infos)
+                    self._update_in_flight(pending.route, pending.infos,
+                                           check_holding=pending.holding)
                 return
             self._watch_route()
             total = len(route.waypoints()) - 1
@@ -644,14 +645,16 @@ class Service:
         self.event(f"mission uploaded: {len(items)} items")
 
     def _verify_mission(self) -> None:
-        """After the link came back: does the vehicle still hold our mission? If not, put it
-        back (in flight: resuming at the waypoint it was flying to)."""
+        """After the link came back, or after an in-flight update not read back while the
+        vehicle held: does the vehicle hold our mission? If not, put it back (in flight:
+        holding, read back before it resumes, at the waypoint it was flying to)."""
         items, _ = self._mission()
+        why = self.flight.verify_reason
         try:
             assert self.missions is not None  # made with the link, before any plan
             got = self.missions.download()
         except (LinkError, RuntimeError) as e:
-            self.event(f"mission check after reconnect failed, will retry: {e}")
+            self.event(f"mission check {why} failed, will retry: {e}")
             return
         self.flight.verified()
         link = self.link
@@ -659,11 +662,11 @@ class Service:
         diffs = mission_differences(items, got, is_px4=link.is_px4,
                                     is_ardupilot=link.is_ardupilot)
         if not diffs:
-            self.event("mission check after reconnect: the vehicle still holds our mission")
+            self.event(f"mission check {why}: the vehicle holds our mission")
             return
-        self.event(f"mission check after reconnect: {diffs[0]}; uploading again")
+        self.event(f"mission check {why}: {diffs[0]}; uploading again")
         if self.started and self.flight.route is not None:
-            self._update_in_flight(self.flight.route, [])
+            self._update_in_flight(self.flight.route, [], check_holding=True)
         else:
             self.flight.mission_lost()
 
@@ -751,18 +754,23 @@ class Service:
         self.replan_memory.last_s = now
         self._update_in_flight(route, infos)
 
-    def _update_in_flight(self, route: Route, infos: list[ReplanInfo]) -> None:
+    def _update_in_flight(self, route: Route, infos: list[ReplanInfo],
+                          check_holding: bool = False) -> None:
+        """Send `route` to the flying vehicle (held meanwhile; replan_in_flight), read back
+        while it holds if `check_holding` or mission.check_updates is "holding", else marked
+        for a check once it flies again."""
+        holding = check_holding or self.cfg.mission.check_updates == "holding"
         resume = self.next_index
         items, layout = self._mission(route)
         resume_seq = layout.seq_of(max(1, resume))
         assert self.link is not None  # in flight: the link exists
         t0 = self._mono()
         try:
-            replan_in_flight(self.link, items, resume_seq, client=self.missions)
+            replan_in_flight(self.link, items, resume_seq, client=self.missions, verify=holding)
         except (LinkError, CommandTimeout, RuntimeError) as e:
             mem = self.replan_memory
             if mem.pending is None or mem.pending.route is not route:
-                mem.pending = PendingUpdate(route, infos)
+                mem.pending = PendingUpdate(route, infos, holding=check_holding)
             mem.pending.backoff.failed()
             self.event(f"in-flight update failed (try {mem.pending.tries}), will retry: {e}")
             return
@@ -771,7 +779,7 @@ class Service:
             self.replan_memory.pending = None
         took_s = self._mono() - t0
         self.record.updates_s.append((t0, took_s))
-        self.flight.route_updated(route, layout)
+        self.flight.route_updated(route, layout, checked=holding)
         self.record.missions_uploaded += 1
         self.record.route = route
         self.record.replans.extend(infos)

@@ -96,6 +96,7 @@ def test_minimal_config_takes_defaults():
         ({"ownship": {"sink": "stdout", "latency_s": 0.0}}, "ownship.latency_s"),
         ({"mission": {"goal_m": [750, 900, 400]}}, "mission.goal_m"),
         ({"mission": {"end": "crash"}}, "mission.end"),
+        ({"mission": {"check_updates": "never"}}, "mission.check_updates"),
         ({"traffic": {"lookahead_s": -1}}, "traffic.lookahead_s"),
         ({"broadcast": {"listen": "tcp:1.2.3.4"}}, "broadcast.listen"),
         ({"planner": {"k1": "big"}}, "planner.k1"),

@@ -31,7 +31,11 @@ def test_a_flight_goes_planned_uploaded_flying_done() -> None:
     assert f.uploaded and f.started
     r2 = _route()
     f.route_updated(r2, _layout(r2))
-    assert f.route is r2 and f.started
+    assert f.route is r2 and f.started and not f.verify_pending
+    f.route_updated(r, _layout(r), checked=False)  # not read back while the vehicle held
+    assert f.route is r and f.verify_pending and f.verify_reason == "after the in-flight update"
+    f.verified()
+    assert not f.verify_pending
     f.finished()
     assert f.done and not f.started
 
@@ -43,7 +47,7 @@ def test_a_lost_mission_before_the_start_is_uploaded_again() -> None:
     assert not f.verify_pending  # nothing on the vehicle to check yet
     f.uploaded_as(_layout(f.route))
     f.link_restored()
-    assert f.verify_pending
+    assert f.verify_pending and f.verify_reason == "after reconnect"
     f.verified()
     f.mission_lost()
     assert f.phase is Phase.PLANNED and not f.uploaded and not f.verify_pending

@@ -276,7 +276,8 @@ def test_link_outage_in_flight_the_vehicle_flies_on_and_the_service_resumes(capt
         state = v.state
     rec = svc.record
     assert rec.link_drops >= 1
-    assert any("still holds our mission" in e for e in rec.events)
+    assert any("mission check after reconnect: the vehicle holds our mission" in e
+               for e in rec.events)
     assert rec.goal_reached
     assert np.hypot(state.e_m - 180, state.n_m - 170) < 2.0
 
@@ -334,6 +335,51 @@ def test_a_failed_in_flight_update_is_sent_again_and_the_vehicle_resumes(capture
     assert final is not None and final is not route
     assert path_is_clear(final.waypoints()[svc.record.replans[-1].changed_waypoints[0]:],
                          [box], svc.params.margin_m)
+
+
+def test_an_in_flight_update_is_read_back_in_flight_and_a_difference_is_put_right(capture,
+                                                                                  tmp_path):
+    """mission.check_updates "flying" (the default): the vehicle holds only for the upload,
+    the read-back follows once it flies again, and a mission that came back different is
+    sent again, read back that time before the vehicle resumes."""
+    from dataclasses import replace
+
+    from rpi.broadcast import encode_broadcast, send_broadcast
+    from rpi.scenario import broadcast_obstacle
+
+    bport = free_port(socket.SOCK_DGRAM)
+    check = "mission check after the in-flight update"
+    with _service_behind_relay(capture, tmp_path, speedup=2.0, broadcast_port=bport,
+                               timeout_s=2.5) as (v, relay, svc):
+        wait_until(lambda: svc.started and svc.next_index >= 1, 60, "the flight to begin")
+        route = svc.route
+        assert route is not None
+        box = broadcast_obstacle(route.waypoints(), route.offsets()[1:], 4, size_m=4.0,
+                                 margin_m=svc.params.margin_m)
+        assert box is not None
+        modes_before = len(v.mode_log)
+        relay.block_down = {mav2.MAVLINK_MSG_ID_MISSION_COUNT}  # no read-back can begin
+        send_broadcast("127.0.0.1", bport, encode_broadcast({"gs-bird-2": box}))
+        # The update: LOITER, upload, AUTO, all without a read-back.
+        wait_until(lambda: [(m, by) for _, m, by in v.mode_log[modes_before:]]
+                   == [("LOITER", False), ("AUTO", False)], 60, "the update's hold and resume")
+        wait_until(lambda: svc.record.replans, 30, "the update to be recorded")
+        assert not any(check in e and "failed" not in e for e in svc.record.events)
+        ours = v.mission
+        # What the read-back is for: the vehicle's copy is not ours (its last item 11 m off).
+        with v.locked() as ap:
+            ap.store.replace(mav2.MAV_MISSION_TYPE_MISSION,
+                             [*ours[:-1], replace(ours[-1], x=ours[-1].x + 1000)])
+            ap.sync_plan()
+        relay.block_down = set()
+        wait_until(lambda: any(check in e and "uploading again" in e
+                               for e in svc.record.events), 60, "the difference to be found")
+        wait_until(lambda: svc.record.goal_reached, 120, "the goal")
+    assert compare_missions(ours, v.mission, skip_home=True) == []
+    # The mission sent again was read back while the vehicle held: no check after it.
+    checks = [e for e in svc.record.events if check in e and "failed" not in e]
+    assert len(checks) == 1 and "uploading again" in checks[0], checks
+    assert not any("in-flight update failed" in e for e in svc.record.events)
 
 
 def test_a_replan_due_as_the_mission_starts_waits_for_the_takeoff(capture, tmp_path):
