@@ -66,9 +66,11 @@ M = mavlink2  # constants
 TICK_S = 0.02  # wall-clock step of the simulation loop
 AVOID_PERIOD_S = 0.1  # ADS-B avoidance runs at 10 Hz (wall), as ArduCopter schedules it
 
-# MAVFTP opcodes and errors (mavlink FTP protocol) for the graceful refusal.
-_FTP_ACK, _FTP_NAK = 128, 129
-_FTP_ERR_FAIL, _FTP_ERR_UNKNOWN_COMMAND, _FTP_ERR_FILE_NOT_FOUND = 1, 7, 10
+# MAVFTP requests about a file or directory: refused as "not found" (there is no file system).
+_FTP_FILE_OPS = (M.MAV_FTP_OPCODE_LISTDIRECTORY, M.MAV_FTP_OPCODE_OPENFILERO,
+                 M.MAV_FTP_OPCODE_READFILE, M.MAV_FTP_OPCODE_REMOVEFILE,
+                 M.MAV_FTP_OPCODE_OPENFILEWO, M.MAV_FTP_OPCODE_CALCFILECRC,
+                 M.MAV_FTP_OPCODE_BURSTREADFILE)
 
 
 @dataclass(frozen=True)
@@ -682,16 +684,16 @@ class SimVehicle:
         if len(payload) < 12:
             return
         seq, session, opcode = struct.unpack_from("<HBB", payload, 0)
-        if opcode in (1, 2):  # TerminateSession, ResetSessions
-            reply_op, data = _FTP_ACK, b""
-        elif opcode in (3, 4, 5, 8, 11, 14, 15):  # list/open/read/remove/crc/burst
-            reply_op, data = _FTP_NAK, bytes([_FTP_ERR_FILE_NOT_FOUND])
-        elif opcode == 0:
+        if opcode in (M.MAV_FTP_OPCODE_TERMINATESESSION, M.MAV_FTP_OPCODE_RESETSESSION):
+            reply_op, data = M.MAV_FTP_OPCODE_ACK, b""
+        elif opcode in _FTP_FILE_OPS:
+            reply_op, data = M.MAV_FTP_OPCODE_NAK, bytes([M.MAV_FTP_ERR_FILENOTFOUND])
+        elif opcode == M.MAV_FTP_OPCODE_NONE:
             return
-        elif opcode >= 128:
+        elif opcode >= M.MAV_FTP_OPCODE_ACK:
             return  # an ACK/NAK from a peer's server: not for us
         else:
-            reply_op, data = _FTP_NAK, bytes([_FTP_ERR_UNKNOWN_COMMAND])
+            reply_op, data = M.MAV_FTP_OPCODE_NAK, bytes([M.MAV_FTP_ERR_UNKNOWNCOMMAND])
         out = struct.pack("<HBBBBBBI", (seq + 1) & 0xFFFF, session, reply_op, len(data), opcode,
                           0, 0, 0) + data
         out = out.ljust(251, b"\x00")
