@@ -142,6 +142,19 @@ def test_a_ground_station_mode_change_is_obeyed():
     assert step(av, 3.0, "LOITER", [], lim).recover_to is None
 
 
+@pytest.mark.parametrize(("mode", "acts"), [("RTL", True), ("LAND", False), ("AUTO", True)])
+def test_it_acts_in_every_mode_but_land(mode: str, acts: bool):
+    # ArduCopter's handle_avoidance: no action in LAND, THROW and FLIP; an RTL is escaped
+    # from like any other mode, and (AVD_F_RCVRY 1) given back after.
+    lim = limits()
+    av = Avoidance()
+    threat = [ob([60, 2, 0], [-5, 0, 0])]
+    d = step(av, 0.0, mode, threat, lim)
+    assert (d.enter_mode == "AVOID_ADSB") is acts and av.manoeuvres == int(acts)
+    if acts:
+        assert step(av, STATE_RECOVERY_S + 0.1, "AVOID_ADSB", [], lim).recover_to == mode
+
+
 @pytest.mark.parametrize(("recovery", "previous", "expect"), [
     (RECOVERY_RESUME, "GUIDED", "GUIDED"), (RECOVERY_RESUME_IF_AUTO, "GUIDED", "LOITER"),
     (RECOVERY_RESUME_IF_AUTO, "AUTO", "AUTO"), (RECOVERY_REMAIN, "AUTO", None)])

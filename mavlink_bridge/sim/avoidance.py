@@ -282,8 +282,10 @@ class Avoidance:
     def _take(self, mode: str, action: int) -> str | None:
         target = {MAV_COLLISION_ACTION_RTL: "RTL", MAV_COLLISION_ACTION_HOVER: "LOITER"}.get(
             action, "AVOID_ADSB")
-        if mode in ("LAND", "RTL") or mode == target:
-            return None  # ArduCopter takes no action while landing or already doing it
+        if mode == "LAND" or mode == target:
+            # ArduCopter takes no action in LAND (nor THROW or FLIP, which the sim does not
+            # fly), or when it is already doing it; in RTL it acts, and resumes RTL after.
+            return None
         self.previous_mode, self.took_mode = mode, target
         self.manoeuvres += 1
         return target
