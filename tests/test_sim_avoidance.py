@@ -156,7 +156,7 @@ def test_it_acts_in_every_mode_but_land(mode: str, acts: bool):
 
 
 @pytest.mark.parametrize(("recovery", "previous", "expect"), [
-    (RECOVERY_RESUME, "GUIDED", "GUIDED"), (RECOVERY_RESUME_IF_AUTO, "GUIDED", "LOITER"),
+    (RECOVERY_RESUME, "GUIDED", "GUIDED"), (RECOVERY_RESUME_IF_AUTO, "GUIDED", None),
     (RECOVERY_RESUME_IF_AUTO, "AUTO", "AUTO"), (RECOVERY_REMAIN, "AUTO", None)])
 def test_recovery_choices(recovery, previous, expect):
     lim = limits(AVD_F_RCVRY=recovery)

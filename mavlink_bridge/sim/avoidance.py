@@ -24,7 +24,8 @@ escape at the mission speed, renewed while the threat lasts), 5 RTL, 6 hover (LO
 station that changes mode during it is obeyed. The threat level falls no faster than once
 in 2 s (AP_AVOIDANCE_STATE_RECOVERY_TIME_MS); when a HIGH threat has ended, AVD_F_RCVRY says
 what follows: 0 stay in AVOID_ADSB (holding), 1 the previous mode, 2 RTL, 3 the previous
-mode if it was AUTO, else LOITER. The most serious threat goes to the ground stations as
+mode if it was AUTO, else stay (ArduPilot's description says Loiter; its code holds in
+AVOID_ADSB). The most serious threat goes to the ground stations as
 COLLISION once a second while there is one.
 """
 
@@ -298,7 +299,9 @@ class Avoidance:
         if recovery == RECOVERY_RTL:
             return "RTL"
         if recovery == RECOVERY_RESUME_IF_AUTO:
-            return "AUTO" if prev == "AUTO" else "LOITER"
+            # Else it holds in AVOID_ADSB: the parameter's description says "else Loiter",
+            # but ArduCopter's handle_recovery changes no mode then.
+            return "AUTO" if prev == "AUTO" else None
         return prev
 
 

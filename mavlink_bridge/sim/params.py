@@ -60,7 +60,7 @@ SPECS: tuple[ParamSpec, ...] = (
               "4 move perpendicularly, 5 RTL, 6 hover"),
     ParamSpec("AVD_W_ACTION", PARAM_INT8, 1, 0, 1, "on a warning: 0 none, 1 report"),
     ParamSpec("AVD_F_RCVRY", PARAM_INT8, 2, 0, 3,
-              "after a threat: 0 stay, 1 previous mode, 2 RTL, 3 AUTO if it was, else LOITER"),
+              "after a threat: 0 stay, 1 previous mode, 2 RTL, 3 AUTO if it was, else stay"),
     ParamSpec("AVD_OBS_MAX", PARAM_INT8, 20, 1, 127, "obstacles tracked at most"),
     ParamSpec("AVD_W_TIME", PARAM_INT16, 30, 0, 255, "warning horizon, s"),
     ParamSpec("AVD_F_TIME", PARAM_INT16, 30, 0, 255, "threat horizon, s"),

@@ -48,7 +48,8 @@ FORWARD_RADIUS_M = 300.0
 # at UAV scale: a threat is traffic coming within 10 m horizontally and 10 m vertically in the
 # next 10 s (25 ft altitude steps make a closer vertical limit unreliable); the vehicle moves
 # aside (3: horizontally, away from the threat's course) and takes AUTO back once it is
-# clear (3: if it was flying AUTO, else LOITER). Warnings (reports only) at 20 m / 20 s.
+# clear (3: if it was flying AUTO; else it holds in AVOID_ADSB, and a UAV that was holding
+# for an update is resumed by its service). Warnings (reports only) at 20 m / 20 s.
 AVOIDANCE_PARAMS = {"ADSB_TYPE": 1, "AVD_ENABLE": 1, "AVD_F_ACTION": 3, "AVD_F_RCVRY": 3,
                     "AVD_OBS_MAX": 100, "AVD_F_TIME": 10, "AVD_F_DIST_XY": 10,
                     "AVD_F_DIST_Z": 10, "AVD_W_TIME": 20, "AVD_W_DIST_XY": 20,
