@@ -37,6 +37,12 @@ from adsb.decode.borrow import borrowed, keep
 
 PREAMBLE_US = 8.0
 PULSES_US = (0.0, 1.0, 3.5, 4.5)
+PULSE_WIDTH_US = 0.5  # a preamble pulse is one chip
+# The preamble's window edges (us from its start): pulse a starts at edge 2a and ends at
+# 2a + 1, the preamble ends at the last; its quiet parts are what lies in no pulse.
+PREAMBLE_EDGES_US = tuple(e for t in PULSES_US for e in (t, t + PULSE_WIDTH_US)) + (PREAMBLE_US,)
+N_EDGES = len(PREAMBLE_EDGES_US)
+QUIET_US = PREAMBLE_US - PULSE_WIDTH_US * len(PULSES_US)  # the quiet parts' length (6 us)
 NOISE_BLOCK = 1024  # samples per noise-floor block
 NOISE_SPAN = 4  # blocks each side averaged
 NOISE_STRIDE = 4  # every 4th sample of a block enters its percentile
@@ -1238,18 +1244,67 @@ def _pulse_sum_passes(m: np.ndarray, s: int, w: np.ndarray, acc: np.ndarray,
     return above
 
 
+COARSE_STEP = 4  # the coarse test tries every COARSE_STEP-th phase
+
+
+@njit(cache=True, error_model="numpy")
+def _phase_edges(sp: float, offset: np.ndarray, n_phases: int, at: np.ndarray,
+                 frac: np.ndarray) -> None:
+    """Edge k of phase ph of a hit at sample s lies at s - 1 + at[j] + frac[j] (at whole,
+    0 <= frac < 1), j = ph * N_EDGES + k.
+
+    The phases start at fixed offsets from the whole sample s - 1 (_phase_offsets), so the
+    split of every edge into a whole sample and a fraction is the same for every hit: made
+    once per call, not with a float-to-int conversion and back at each of the 9 edges of
+    each phase tested. (The fraction is that of offset + edge, not of s - 1 + offset +
+    edge: the same within a rounding of the latter, ~1e-10 sample.)
+    """
+    for ph in range(n_phases):
+        for k in range(N_EDGES):
+            x = offset[ph] + PREAMBLE_EDGES_US[k] * sp  # >= 0
+            i = int(x)
+            at[ph * N_EDGES + k] = i
+            frac[ph * N_EDGES + k] = x - i
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _edge_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
+             j: int) -> float:
+    # Running integral of m up to edge j of a hit whose phases start from sample b = s - 1
+    # (_phase_edges; b + at[j] >= 0, so read unsigned as in _cum).
+    uj = np.uint64(j)
+    u = np.uint64(b + at[uj])
+    return c[u] + frac[uj] * m[u]
+
+
 @njit(cache=True, error_model="numpy")
 def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
-                   p: KernelParams, offset: np.ndarray) -> bool:
+                   p: KernelParams, at: np.ndarray, frac: np.ndarray) -> bool:
     # Most hits are noise: a quarter of the phases with thresholds eased by `coarse` must
     # show a preamble before all are tested (the tests are smooth in the phase, so a
-    # passing phase has a passing neighbour).
-    for ph in range(0, p.n_phases, 4):
-        t0 = _phase_at(s, ph, offset)
-        if t0 < 0.0:
+    # passing phase has a passing neighbour). The test of _preamble, from the edges of
+    # _phase_edges, and with its divisions multiplied out: weakest pulse / half over
+    # k * quiet / (QUIET_US sp) is weakest pulse * QUIET_US sp over k * half * quiet, and
+    # the pulse sum / (4 half) over k * nl is the pulse sum over 4 half k nl.
+    half = 0.5 * sp
+    quiet_len = QUIET_US * sp
+    gap_k = p.coarse * p.pulse_to_gap * half
+    level = p.coarse * p.pulse_to_noise * nl * (len(PULSES_US) * half)
+    # (half: a pulse's width in samples, as _preamble takes it)
+    b = s - 1
+    for ph in range(0, p.n_phases, COARSE_STEP):
+        j = ph * N_EDGES
+        if b + at[np.uint64(j)] < 0:  # the phase starts before the buffer
             continue
-        pmin, pmean, g, _ = _preamble(c, m, t0, sp)
-        if pmin > p.coarse * p.pulse_to_gap * g and pmean > p.coarse * p.pulse_to_noise * nl:
+        e0 = _edge_at(c, m, b, at, frac, j)  # (pulse a: edges 2a, 2a + 1)
+        pa = _edge_at(c, m, b, at, frac, j + 1) - e0
+        pb = _edge_at(c, m, b, at, frac, j + 3) - _edge_at(c, m, b, at, frac, j + 2)
+        pc = _edge_at(c, m, b, at, frac, j + 5) - _edge_at(c, m, b, at, frac, j + 4)
+        pd = _edge_at(c, m, b, at, frac, j + 7) - _edge_at(c, m, b, at, frac, j + 6)
+        pulses = pa + pb + pc + pd
+        quiet = _edge_at(c, m, b, at, frac, j + N_EDGES - 1) - e0 - pulses
+        weakest = min(min(pa, pb), min(pc, pd))
+        if weakest * quiet_len > gap_k * quiet and pulses > level:
             return True
     return False
 
@@ -1724,6 +1779,11 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     seq_own = np.zeros(112, np.int64)
     memo_own = _start_memo()
     _phase_offsets(p.n_phases, pt_own.offset)
+    edge_at_own = np.zeros(MAX_PHASES * N_EDGES, np.int64)  # each phase's preamble edges
+    edge_frac_own = np.zeros(MAX_PHASES * N_EDGES, np.float64)
+    _phase_edges(sp, pt_own.offset, p.n_phases, edge_at_own, edge_frac_own)
+    edge_at = borrowed(edge_at_own)
+    edge_frac = borrowed(edge_frac_own)
     pt = borrowed(pt_own)
     w = borrowed(w_own)
     best = borrowed(best_own)
@@ -1777,7 +1837,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
             s += 1
             continue
         if (not on_tail and p.coarse > 0.0
-                and not _coarse_phases(c, m, s, sp, nl, p, pt.offset)):
+                and not _coarse_phases(c, m, s, sp, nl, p, edge_at, edge_frac)):
             s += 1
             continue
         if not _score_phases(c, m, s, sp, nl, busy_end, soft_lo, soft_hi, p, pt):
@@ -1823,7 +1883,8 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
         s = max(s + 1, int(_tail_scan_from(m, best_t0, nbits, sp, nl)))
     carry[0] = last_end
     carry[1] = last_score
-    keep(pt_own, w_own, best_own, back_own, seq_own, memo_own, s1_own, pw_own, acc_own)
+    keep(pt_own, w_own, best_own, back_own, seq_own, memo_own, s1_own, pw_own, acc_own,
+         edge_at_own, edge_frac_own)
     return nout, s
 
 
