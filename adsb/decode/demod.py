@@ -157,9 +157,22 @@ def _cum(c, m, x):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _preamble_levels(pa, pb, pc, pd, span, sp):
+    # (weakest pulse, mean pulse, mean quiet part, second-weakest pulse) per sample, from
+    # the four pulse integrals and the preamble's whole integral (span).
+    half = 0.5 * sp
+    g = (span - (pa + pb + pc + pd)) / (6.0 * sp)
+    lo1 = min(pa, pb)
+    hi1 = max(pa, pb)
+    lo2 = min(pc, pd)
+    hi2 = max(pc, pd)
+    second = min(max(lo1, lo2), min(hi1, hi2))
+    return min(lo1, lo2) / half, (pa + pb + pc + pd) / (4.0 * half), g, second / half
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _preamble(c, m, t0, sp):
-    # (weakest pulse, mean pulse, mean quiet part, second-weakest pulse) of a preamble
-    # at t0, per sample.
+    # _preamble_levels of a preamble at t0.
     half = 0.5 * sp
     # The ten windows share their edges: nine running-sum reads instead of twenty.
     e0 = _cum(c, m, t0)
@@ -170,13 +183,7 @@ def _preamble(c, m, t0, sp):
     pc = _cum(c, m, t0 + 4.0 * sp) - e4
     e6 = _cum(c, m, t0 + 4.5 * sp)
     pd = _cum(c, m, t0 + 5.0 * sp) - e6
-    g = (_cum(c, m, t0 + 8.0 * sp) - e0 - (pa + pb + pc + pd)) / (6.0 * sp)
-    lo1 = min(pa, pb)
-    hi1 = max(pa, pb)
-    lo2 = min(pc, pd)
-    hi2 = max(pc, pd)
-    second = min(max(lo1, lo2), min(hi1, hi2))
-    return min(lo1, lo2) / half, (pa + pb + pc + pd) / (4.0 * half), g, second / half
+    return _preamble_levels(pa, pb, pc, pd, _cum(c, m, t0 + 8.0 * sp) - e0, sp)
 
 
 # Every kernel is compiled with error_model="numpy": a float division is the division alone,
@@ -981,6 +988,8 @@ class Phases(NamedTuple):
     order2: np.ndarray  # phases by dcorr
     merged: np.ndarray  # int64[2 * MAX_PHASES]
     offset: np.ndarray  # float64[MAX_PHASES]: each phase's start from s - 1 (_phase_offsets)
+    edge_at: np.ndarray  # int64/float64[MAX_PHASES * N_EDGES]: each phase's preamble edges
+    edge_frac: np.ndarray  # from s - 1, whole and fraction (_phase_edges)
 
 
 class Slicer(NamedTuple):
@@ -1035,7 +1044,8 @@ def _phases() -> Phases:
                   np.zeros(MAX_PHASES, np.float64), np.empty(MAX_PHASES, np.bool_),
                   np.zeros(MAX_PHASES, np.bool_), np.empty(MAX_PHASES, np.int64),
                   np.empty(MAX_PHASES, np.int64), np.empty(2 * MAX_PHASES, np.int64),
-                  np.zeros(MAX_PHASES, np.float64))
+                  np.zeros(MAX_PHASES, np.float64), np.zeros(MAX_PHASES * N_EDGES, np.int64),
+                  np.zeros(MAX_PHASES * N_EDGES, np.float64))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1277,6 +1287,19 @@ def _edge_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndar
     return c[u] + frac[uj] * m[u]
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _preamble_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
+                 j: int, sp: float) -> tuple[float, float, float, float]:
+    # _preamble of the phase whose edges start at j (_phase_edges) of a hit at b + 1.
+    e0 = _edge_at(c, m, b, at, frac, j)
+    pa = _edge_at(c, m, b, at, frac, j + 1) - e0
+    pb = _edge_at(c, m, b, at, frac, j + 3) - _edge_at(c, m, b, at, frac, j + 2)
+    pc = _edge_at(c, m, b, at, frac, j + 5) - _edge_at(c, m, b, at, frac, j + 4)
+    pd = _edge_at(c, m, b, at, frac, j + 7) - _edge_at(c, m, b, at, frac, j + 6)
+    return _preamble_levels(pa, pb, pc, pd, _edge_at(c, m, b, at, frac, j + N_EDGES - 1) - e0,
+                            sp)
+
+
 @njit(cache=True, error_model="numpy")
 def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
                    p: KernelParams, at: np.ndarray, frac: np.ndarray) -> bool:
@@ -1328,7 +1351,8 @@ def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
         corr[ph] = -1e30
         if t0 < 0.0:
             continue
-        pmin, pmean, g, p2 = _preamble(c, m, t0, sp)
+        pmin, pmean, g, p2 = _preamble_at(c, m, s - 1, pt.edge_at, pt.edge_frac,
+                                          ph * N_EDGES, sp)
         if t0 < busy_end or soft_lo <= t0 < soft_hi:
             # This preamble lies on the tail of the frame just decoded, whose pulses fill
             # its quiet parts: judge it against the noise instead (CRC decides), and let
@@ -1779,11 +1803,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     seq_own = np.zeros(112, np.int64)
     memo_own = _start_memo()
     _phase_offsets(p.n_phases, pt_own.offset)
-    edge_at_own = np.zeros(MAX_PHASES * N_EDGES, np.int64)  # each phase's preamble edges
-    edge_frac_own = np.zeros(MAX_PHASES * N_EDGES, np.float64)
-    _phase_edges(sp, pt_own.offset, p.n_phases, edge_at_own, edge_frac_own)
-    edge_at = borrowed(edge_at_own)
-    edge_frac = borrowed(edge_frac_own)
+    _phase_edges(sp, pt_own.offset, p.n_phases, pt_own.edge_at, pt_own.edge_frac)
     pt = borrowed(pt_own)
     w = borrowed(w_own)
     best = borrowed(best_own)
@@ -1837,7 +1857,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
             s += 1
             continue
         if (not on_tail and p.coarse > 0.0
-                and not _coarse_phases(c, m, s, sp, nl, p, edge_at, edge_frac)):
+                and not _coarse_phases(c, m, s, sp, nl, p, pt.edge_at, pt.edge_frac)):
             s += 1
             continue
         if not _score_phases(c, m, s, sp, nl, busy_end, soft_lo, soft_hi, p, pt):
@@ -1883,8 +1903,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
         s = max(s + 1, int(_tail_scan_from(m, best_t0, nbits, sp, nl)))
     carry[0] = last_end
     carry[1] = last_score
-    keep(pt_own, w_own, best_own, back_own, seq_own, memo_own, s1_own, pw_own, acc_own,
-         edge_at_own, edge_frac_own)
+    keep(pt_own, w_own, best_own, back_own, seq_own, memo_own, s1_own, pw_own, acc_own)
     return nout, s
 
 
