@@ -1911,16 +1911,46 @@ SYNC_LEVEL = 3.0  # a sync-word candidate's first data chip pair over this many 
 
 
 @njit(cache=True, error_model="numpy")
-def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> int:
-    # The DF of a frame whose data starts at a if it is 11, 17 or 18 and its first 5 bits
-    # are lit (their pulses average SYNC_LEVEL noise means); else 0. A start is given up
-    # at the first bit that fits none of 01011, 10001, 10010 (nearly every start).
+def _chip_edges(d0: float, chip: float, at: np.ndarray, frac: np.ndarray) -> None:
+    """Edge k of the data chips of a frame starting at whole sample p lies at
+    p + at[k] + frac[k] (at whole, 0 <= frac < 1): d0 + k chip from p, so the same split
+    for every start (made once per call, not a float-to-int conversion and back at each
+    edge read; the fraction is that of d0 + k chip, not of p + d0 + k chip: the same
+    within a rounding of the latter, ~1e-10 sample)."""
+    for k in range(at.size):
+        x = d0 + k * chip  # >= 0
+        i = int(x)
+        at[k] = i
+        frac[k] = x - i
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _chip_pair(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.ndarray,
+               j: int) -> tuple[float, float]:
+    # Bit j's first and second chip integrals of the frame at whole sample p >= 0 (its
+    # edges 2j, 2j + 1, 2j + 2 from _chip_edges; read unsigned, as in _cum).
+    k = np.uint64(2 * j)
+    one = np.uint64(1)
+    u0 = np.uint64(p + at[k])
+    u1 = np.uint64(p + at[k + one])
+    u2 = np.uint64(p + at[k + one + one])
+    e0 = c[u0] + frac[k] * m[u0]
+    e1 = c[u1] + frac[k + one] * m[u1]
+    e2 = c[u2] + frac[k + one + one] * m[u2]
+    return e1 - e0, e2 - e1
+
+
+@njit(cache=True, error_model="numpy")
+def _sync_df(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.ndarray,
+             chip: float, nl: float) -> int:
+    # The DF of a frame starting at whole sample p (its data chips' edges at, frac) if it
+    # is 11, 17 or 18 and its first 5 bits are lit (their pulses average SYNC_LEVEL noise
+    # means); else 0. A start is given up at the first bit that fits none of 01011, 10001,
+    # 10010 (nearly every start).
     df = 0
     hi = 0.0
     for j in range(5):
-        x = a + 2 * j * chip
-        f1 = _integ(c, m, x, x + chip)
-        f2 = _integ(c, m, x + chip, x + 2 * chip)
+        f1, f2 = _chip_pair(c, m, p, at, frac, j)
         df = (df << 1) | (1 if f1 > f2 else 0)
         hi += max(f1, f2)
         if ((j == 1 and (df == 0 or df == 3)) or (j == 2 and df != 2 and df != 4)
@@ -1932,13 +1962,13 @@ def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> 
 
 
 @njit(cache=True, error_model="numpy")
-def _slice_chips(c: np.ndarray, m: np.ndarray, a: float, chip: float, j0: int, j1: int,
-                 msg: np.ndarray) -> None:
-    # Bits j0..j1-1 of the frame whose data starts at a, first chip against second, ORed
-    # into msg.
+def _slice_chips(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.ndarray,
+                 j0: int, j1: int, msg: np.ndarray) -> None:
+    # Bits j0..j1-1 of the frame starting at whole sample p (_sync_df), first chip against
+    # second, ORed into msg.
     for j in range(j0, j1):
-        x = a + 2 * j * chip
-        if _integ(c, m, x, x + chip) > _integ(c, m, x + chip, x + 2 * chip):
+        f1, f2 = _chip_pair(c, m, p, at, frac, j)
+        if f1 > f2:
             msg[j >> 3] |= np.uint8(0x80 >> (j & 7))
 
 
@@ -2013,8 +2043,13 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
             top[(keys[k] >> 16) & 0xFF] = True
     nb = busy_lo.size
     ib = 0
-    p = start
+    p = max(start, 0)  # (>= 0 from the Decoder; the chip edges are read unsigned)
     lim = min(stop, n - int((PREAMBLE_US + 112) * sp) - 2)
+    at_own = np.zeros(2 * 112 + 1, np.int64)  # the data chips' edges from a start
+    frac_own = np.zeros(2 * 112 + 1, np.float64)
+    _chip_edges(d0, chip, at_own, frac_own)
+    at = borrowed(at_own)
+    frac = borrowed(frac_own)
     # The gate of all starts at once (_gate_codes) when int(p + d0) = p + int(d0) for
     # every start p, and so for bit 0's second chip: when the fractions are clear of the
     # rounding of p + d0 (under 1e-6 for p < 2^31). Otherwise start by start below only.
@@ -2042,25 +2077,25 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
         if max(m[ia], m[min(int(a + chip), n - 1)]) < SYNC_LEVEL * nl:
             p += 1
             continue
-        df = _sync_df(c, m, a, chip, nl)
+        df = _sync_df(c, m, p, at, frac, chip, nl)
         if df == 0:
             p += 1
             continue
         # The address next: its first byte, then the rest of the first 32 bits.
         for k in range(14):
             msg[k] = 0
-        _slice_chips(c, m, a, chip, 8, 16, msg)
+        _slice_chips(c, m, p, at, frac, 8, 16, msg)
         if not top[msg[1]]:
             p += 1
             continue
-        _slice_chips(c, m, a, chip, 0, 8, msg)
-        _slice_chips(c, m, a, chip, 16, 32, msg)
+        _slice_chips(c, m, p, at, frac, 0, 8, msg)
+        _slice_chips(c, m, p, at, frac, 16, 32, msg)
         if (df == 18 and (msg[0] & 7) != 0  # DF18 CF != 0 carries no ICAO address
                 or not _icao_known(ic, _icao_of(msg), t0_s + p / rate_hz)):
             p += 1
             continue
         nbits = 112 if df >= 16 else 56
-        _slice_chips(c, m, a, chip, 32, nbits, msg)
+        _slice_chips(c, m, p, at, frac, 32, nbits, msg)
         syn = _crc_syndrome(msg, nbits // 8, crc_table)
         if not (syn == 0 or (df == 11 and (syn & 0xFFFF80) == 0)):
             p += 1
@@ -2071,5 +2106,5 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
             out_rssi[nout] = _power_db(m, int(a), int(a + nbits * sp))
             nout += 1
         p = int(a + nbits * sp) - int(PREAMBLE_US * sp)
-    keep(msg_own, top_own, gate_own)
+    keep(msg_own, top_own, gate_own, at_own, frac_own)
     return nout
