@@ -37,6 +37,12 @@ from adsb.decode.borrow import borrowed, keep
 
 PREAMBLE_US = 8.0
 PULSES_US = (0.0, 1.0, 3.5, 4.5)
+PULSE_WIDTH_US = 0.5  # a preamble pulse is one chip
+# The preamble's window edges (us from its start): pulse a starts at edge 2a and ends at
+# 2a + 1, the preamble ends at the last; its quiet parts are what lies in no pulse.
+PREAMBLE_EDGES_US = tuple(e for t in PULSES_US for e in (t, t + PULSE_WIDTH_US)) + (PREAMBLE_US,)
+N_EDGES = len(PREAMBLE_EDGES_US)
+QUIET_US = PREAMBLE_US - PULSE_WIDTH_US * len(PULSES_US)  # the quiet parts' length (6 us)
 NOISE_BLOCK = 1024  # samples per noise-floor block
 NOISE_SPAN = 4  # blocks each side averaged
 NOISE_STRIDE = 4  # every 4th sample of a block enters its percentile
@@ -151,9 +157,22 @@ def _cum(c, m, x):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _preamble_levels(pa, pb, pc, pd, span, sp):
+    # (weakest pulse, mean pulse, mean quiet part, second-weakest pulse) per sample, from
+    # the four pulse integrals and the preamble's whole integral (span).
+    half = 0.5 * sp
+    g = (span - (pa + pb + pc + pd)) / (6.0 * sp)
+    lo1 = min(pa, pb)
+    hi1 = max(pa, pb)
+    lo2 = min(pc, pd)
+    hi2 = max(pc, pd)
+    second = min(max(lo1, lo2), min(hi1, hi2))
+    return min(lo1, lo2) / half, (pa + pb + pc + pd) / (4.0 * half), g, second / half
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _preamble(c, m, t0, sp):
-    # (weakest pulse, mean pulse, mean quiet part, second-weakest pulse) of a preamble
-    # at t0, per sample.
+    # _preamble_levels of a preamble at t0.
     half = 0.5 * sp
     # The ten windows share their edges: nine running-sum reads instead of twenty.
     e0 = _cum(c, m, t0)
@@ -164,13 +183,7 @@ def _preamble(c, m, t0, sp):
     pc = _cum(c, m, t0 + 4.0 * sp) - e4
     e6 = _cum(c, m, t0 + 4.5 * sp)
     pd = _cum(c, m, t0 + 5.0 * sp) - e6
-    g = (_cum(c, m, t0 + 8.0 * sp) - e0 - (pa + pb + pc + pd)) / (6.0 * sp)
-    lo1 = min(pa, pb)
-    hi1 = max(pa, pb)
-    lo2 = min(pc, pd)
-    hi2 = max(pc, pd)
-    second = min(max(lo1, lo2), min(hi1, hi2))
-    return min(lo1, lo2) / half, (pa + pb + pc + pd) / (4.0 * half), g, second / half
+    return _preamble_levels(pa, pb, pc, pd, _cum(c, m, t0 + 8.0 * sp) - e0, sp)
 
 
 # Every kernel is compiled with error_model="numpy": a float division is the division alone,
@@ -975,6 +988,8 @@ class Phases(NamedTuple):
     order2: np.ndarray  # phases by dcorr
     merged: np.ndarray  # int64[2 * MAX_PHASES]
     offset: np.ndarray  # float64[MAX_PHASES]: each phase's start from s - 1 (_phase_offsets)
+    edge_at: np.ndarray  # int64/float64[MAX_PHASES * N_EDGES]: each phase's preamble edges
+    edge_frac: np.ndarray  # from s - 1, whole and fraction (_phase_edges)
 
 
 class Slicer(NamedTuple):
@@ -1029,7 +1044,8 @@ def _phases() -> Phases:
                   np.zeros(MAX_PHASES, np.float64), np.empty(MAX_PHASES, np.bool_),
                   np.zeros(MAX_PHASES, np.bool_), np.empty(MAX_PHASES, np.int64),
                   np.empty(MAX_PHASES, np.int64), np.empty(2 * MAX_PHASES, np.int64),
-                  np.zeros(MAX_PHASES, np.float64))
+                  np.zeros(MAX_PHASES, np.float64), np.zeros(MAX_PHASES * N_EDGES, np.int64),
+                  np.zeros(MAX_PHASES * N_EDGES, np.float64))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1238,18 +1254,80 @@ def _pulse_sum_passes(m: np.ndarray, s: int, w: np.ndarray, acc: np.ndarray,
     return above
 
 
+COARSE_STEP = 4  # the coarse test tries every COARSE_STEP-th phase
+
+
+@njit(cache=True, error_model="numpy")
+def _phase_edges(sp: float, offset: np.ndarray, n_phases: int, at: np.ndarray,
+                 frac: np.ndarray) -> None:
+    """Edge k of phase ph of a hit at sample s lies at s - 1 + at[j] + frac[j] (at whole,
+    0 <= frac < 1), j = ph * N_EDGES + k.
+
+    The phases start at fixed offsets from the whole sample s - 1 (_phase_offsets), so the
+    split of every edge into a whole sample and a fraction is the same for every hit: made
+    once per call, not with a float-to-int conversion and back at each of the 9 edges of
+    each phase tested. (The fraction is that of offset + edge, not of s - 1 + offset +
+    edge: the same within a rounding of the latter, ~1e-10 sample.)
+    """
+    for ph in range(n_phases):
+        for k in range(N_EDGES):
+            x = offset[ph] + PREAMBLE_EDGES_US[k] * sp  # >= 0
+            i = int(x)
+            at[ph * N_EDGES + k] = i
+            frac[ph * N_EDGES + k] = x - i
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _edge_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
+             j: int) -> float:
+    # Running integral of m up to edge j of a hit whose phases start from sample b = s - 1
+    # (_phase_edges; b + at[j] >= 0, so read unsigned as in _cum).
+    uj = np.uint64(j)
+    u = np.uint64(b + at[uj])
+    return c[u] + frac[uj] * m[u]
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _preamble_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
+                 j: int, sp: float) -> tuple[float, float, float, float]:
+    # _preamble of the phase whose edges start at j (_phase_edges) of a hit at b + 1.
+    e0 = _edge_at(c, m, b, at, frac, j)
+    pa = _edge_at(c, m, b, at, frac, j + 1) - e0
+    pb = _edge_at(c, m, b, at, frac, j + 3) - _edge_at(c, m, b, at, frac, j + 2)
+    pc = _edge_at(c, m, b, at, frac, j + 5) - _edge_at(c, m, b, at, frac, j + 4)
+    pd = _edge_at(c, m, b, at, frac, j + 7) - _edge_at(c, m, b, at, frac, j + 6)
+    return _preamble_levels(pa, pb, pc, pd, _edge_at(c, m, b, at, frac, j + N_EDGES - 1) - e0,
+                            sp)
+
+
 @njit(cache=True, error_model="numpy")
 def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
-                   p: KernelParams, offset: np.ndarray) -> bool:
+                   p: KernelParams, at: np.ndarray, frac: np.ndarray) -> bool:
     # Most hits are noise: a quarter of the phases with thresholds eased by `coarse` must
     # show a preamble before all are tested (the tests are smooth in the phase, so a
-    # passing phase has a passing neighbour).
-    for ph in range(0, p.n_phases, 4):
-        t0 = _phase_at(s, ph, offset)
-        if t0 < 0.0:
+    # passing phase has a passing neighbour). The test of _preamble, from the edges of
+    # _phase_edges, and with its divisions multiplied out: weakest pulse / half over
+    # k * quiet / (QUIET_US sp) is weakest pulse * QUIET_US sp over k * half * quiet, and
+    # the pulse sum / (4 half) over k * nl is the pulse sum over 4 half k nl.
+    half = 0.5 * sp
+    quiet_len = QUIET_US * sp
+    gap_k = p.coarse * p.pulse_to_gap * half
+    level = p.coarse * p.pulse_to_noise * nl * (len(PULSES_US) * half)
+    # (half: a pulse's width in samples, as _preamble takes it)
+    b = s - 1
+    for ph in range(0, p.n_phases, COARSE_STEP):
+        j = ph * N_EDGES
+        if b + at[np.uint64(j)] < 0:  # the phase starts before the buffer
             continue
-        pmin, pmean, g, _ = _preamble(c, m, t0, sp)
-        if pmin > p.coarse * p.pulse_to_gap * g and pmean > p.coarse * p.pulse_to_noise * nl:
+        e0 = _edge_at(c, m, b, at, frac, j)  # (pulse a: edges 2a, 2a + 1)
+        pa = _edge_at(c, m, b, at, frac, j + 1) - e0
+        pb = _edge_at(c, m, b, at, frac, j + 3) - _edge_at(c, m, b, at, frac, j + 2)
+        pc = _edge_at(c, m, b, at, frac, j + 5) - _edge_at(c, m, b, at, frac, j + 4)
+        pd = _edge_at(c, m, b, at, frac, j + 7) - _edge_at(c, m, b, at, frac, j + 6)
+        pulses = pa + pb + pc + pd
+        quiet = _edge_at(c, m, b, at, frac, j + N_EDGES - 1) - e0 - pulses
+        weakest = min(min(pa, pb), min(pc, pd))
+        if weakest * quiet_len > gap_k * quiet and pulses > level:
             return True
     return False
 
@@ -1273,7 +1351,8 @@ def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
         corr[ph] = -1e30
         if t0 < 0.0:
             continue
-        pmin, pmean, g, p2 = _preamble(c, m, t0, sp)
+        pmin, pmean, g, p2 = _preamble_at(c, m, s - 1, pt.edge_at, pt.edge_frac,
+                                          ph * N_EDGES, sp)
         if t0 < busy_end or soft_lo <= t0 < soft_hi:
             # This preamble lies on the tail of the frame just decoded, whose pulses fill
             # its quiet parts: judge it against the noise instead (CRC decides), and let
@@ -1724,6 +1803,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     seq_own = np.zeros(112, np.int64)
     memo_own = _start_memo()
     _phase_offsets(p.n_phases, pt_own.offset)
+    _phase_edges(sp, pt_own.offset, p.n_phases, pt_own.edge_at, pt_own.edge_frac)
     pt = borrowed(pt_own)
     w = borrowed(w_own)
     best = borrowed(best_own)
@@ -1777,7 +1857,7 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
             s += 1
             continue
         if (not on_tail and p.coarse > 0.0
-                and not _coarse_phases(c, m, s, sp, nl, p, pt.offset)):
+                and not _coarse_phases(c, m, s, sp, nl, p, pt.edge_at, pt.edge_frac)):
             s += 1
             continue
         if not _score_phases(c, m, s, sp, nl, busy_end, soft_lo, soft_hi, p, pt):
@@ -1831,16 +1911,46 @@ SYNC_LEVEL = 3.0  # a sync-word candidate's first data chip pair over this many 
 
 
 @njit(cache=True, error_model="numpy")
-def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> int:
-    # The DF of a frame whose data starts at a if it is 11, 17 or 18 and its first 5 bits
-    # are lit (their pulses average SYNC_LEVEL noise means); else 0. A start is given up
-    # at the first bit that fits none of 01011, 10001, 10010 (nearly every start).
+def _chip_edges(d0: float, chip: float, at: np.ndarray, frac: np.ndarray) -> None:
+    """Edge k of the data chips of a frame starting at whole sample p lies at
+    p + at[k] + frac[k] (at whole, 0 <= frac < 1): d0 + k chip from p, so the same split
+    for every start (made once per call, not a float-to-int conversion and back at each
+    edge read; the fraction is that of d0 + k chip, not of p + d0 + k chip: the same
+    within a rounding of the latter, ~1e-10 sample)."""
+    for k in range(at.size):
+        x = d0 + k * chip  # >= 0
+        i = int(x)
+        at[k] = i
+        frac[k] = x - i
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _chip_pair(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.ndarray,
+               j: int) -> tuple[float, float]:
+    # Bit j's first and second chip integrals of the frame at whole sample p >= 0 (its
+    # edges 2j, 2j + 1, 2j + 2 from _chip_edges; read unsigned, as in _cum).
+    k = np.uint64(2 * j)
+    one = np.uint64(1)
+    u0 = np.uint64(p + at[k])
+    u1 = np.uint64(p + at[k + one])
+    u2 = np.uint64(p + at[k + one + one])
+    e0 = c[u0] + frac[k] * m[u0]
+    e1 = c[u1] + frac[k + one] * m[u1]
+    e2 = c[u2] + frac[k + one + one] * m[u2]
+    return e1 - e0, e2 - e1
+
+
+@njit(cache=True, error_model="numpy")
+def _sync_df(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.ndarray,
+             chip: float, nl: float) -> int:
+    # The DF of a frame starting at whole sample p (its data chips' edges at, frac) if it
+    # is 11, 17 or 18 and its first 5 bits are lit (their pulses average SYNC_LEVEL noise
+    # means); else 0. A start is given up at the first bit that fits none of 01011, 10001,
+    # 10010 (nearly every start).
     df = 0
     hi = 0.0
     for j in range(5):
-        x = a + 2 * j * chip
-        f1 = _integ(c, m, x, x + chip)
-        f2 = _integ(c, m, x + chip, x + 2 * chip)
+        f1, f2 = _chip_pair(c, m, p, at, frac, j)
         df = (df << 1) | (1 if f1 > f2 else 0)
         hi += max(f1, f2)
         if ((j == 1 and (df == 0 or df == 3)) or (j == 2 and df != 2 and df != 4)
@@ -1852,13 +1962,13 @@ def _sync_df(c: np.ndarray, m: np.ndarray, a: float, chip: float, nl: float) -> 
 
 
 @njit(cache=True, error_model="numpy")
-def _slice_chips(c: np.ndarray, m: np.ndarray, a: float, chip: float, j0: int, j1: int,
-                 msg: np.ndarray) -> None:
-    # Bits j0..j1-1 of the frame whose data starts at a, first chip against second, ORed
-    # into msg.
+def _slice_chips(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.ndarray,
+                 j0: int, j1: int, msg: np.ndarray) -> None:
+    # Bits j0..j1-1 of the frame starting at whole sample p (_sync_df), first chip against
+    # second, ORed into msg.
     for j in range(j0, j1):
-        x = a + 2 * j * chip
-        if _integ(c, m, x, x + chip) > _integ(c, m, x + chip, x + 2 * chip):
+        f1, f2 = _chip_pair(c, m, p, at, frac, j)
+        if f1 > f2:
             msg[j >> 3] |= np.uint8(0x80 >> (j & 7))
 
 
@@ -1933,8 +2043,13 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
             top[(keys[k] >> 16) & 0xFF] = True
     nb = busy_lo.size
     ib = 0
-    p = start
+    p = max(start, 0)  # (>= 0 from the Decoder; the chip edges are read unsigned)
     lim = min(stop, n - int((PREAMBLE_US + 112) * sp) - 2)
+    at_own = np.zeros(2 * 112 + 1, np.int64)  # the data chips' edges from a start
+    frac_own = np.zeros(2 * 112 + 1, np.float64)
+    _chip_edges(d0, chip, at_own, frac_own)
+    at = borrowed(at_own)
+    frac = borrowed(frac_own)
     # The gate of all starts at once (_gate_codes) when int(p + d0) = p + int(d0) for
     # every start p, and so for bit 0's second chip: when the fractions are clear of the
     # rounding of p + d0 (under 1e-6 for p < 2^31). Otherwise start by start below only.
@@ -1962,25 +2077,25 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
         if max(m[ia], m[min(int(a + chip), n - 1)]) < SYNC_LEVEL * nl:
             p += 1
             continue
-        df = _sync_df(c, m, a, chip, nl)
+        df = _sync_df(c, m, p, at, frac, chip, nl)
         if df == 0:
             p += 1
             continue
         # The address next: its first byte, then the rest of the first 32 bits.
         for k in range(14):
             msg[k] = 0
-        _slice_chips(c, m, a, chip, 8, 16, msg)
+        _slice_chips(c, m, p, at, frac, 8, 16, msg)
         if not top[msg[1]]:
             p += 1
             continue
-        _slice_chips(c, m, a, chip, 0, 8, msg)
-        _slice_chips(c, m, a, chip, 16, 32, msg)
+        _slice_chips(c, m, p, at, frac, 0, 8, msg)
+        _slice_chips(c, m, p, at, frac, 16, 32, msg)
         if (df == 18 and (msg[0] & 7) != 0  # DF18 CF != 0 carries no ICAO address
                 or not _icao_known(ic, _icao_of(msg), t0_s + p / rate_hz)):
             p += 1
             continue
         nbits = 112 if df >= 16 else 56
-        _slice_chips(c, m, a, chip, 32, nbits, msg)
+        _slice_chips(c, m, p, at, frac, 32, nbits, msg)
         syn = _crc_syndrome(msg, nbits // 8, crc_table)
         if not (syn == 0 or (df == 11 and (syn & 0xFFFF80) == 0)):
             p += 1
@@ -1991,5 +2106,5 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
             out_rssi[nout] = _power_db(m, int(a), int(a + nbits * sp))
             nout += 1
         p = int(a + nbits * sp) - int(PREAMBLE_US * sp)
-    keep(msg_own, top_own, gate_own)
+    keep(msg_own, top_own, gate_own, at_own, frac_own)
     return nout
