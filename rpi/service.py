@@ -426,9 +426,8 @@ class Service:
 
     def _ownship_state(self, msg: MAVLink_message) -> None:
         """One GLOBAL_POSITION_INT to ADS-B OUT (on the link's reader thread)."""
-        t = self._mono() - self._t_start
         # On a shared simulated channel every transmitter keeps the one clock.
-        ship_t = self._clock() if self._clock is not None else t
+        ship_t = self._clock() if self._clock is not None else self._mono() - self._t_start
         self.ownship.update(ownstate_from_global_position(
             msg, self.cfg.ownship.icao, self.cfg.ownship.callsign, ship_t,
             category=int(self.cfg.ownship.emitter[1])))

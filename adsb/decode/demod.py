@@ -1257,6 +1257,15 @@ def _pulse_sum_passes(m: np.ndarray, s: int, w: np.ndarray, acc: np.ndarray,
 COARSE_STEP = 4  # the coarse test tries every COARSE_STEP-th phase
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _split_edge(x: float, at: np.ndarray, frac: np.ndarray, j: int) -> None:
+    # Edge j at x >= 0 samples from a whole sample: its whole part into at[j], the rest
+    # (0 <= frac < 1) into frac[j] (_phase_edges, _chip_edges; read back by _edge_at).
+    i = int(x)
+    at[j] = i
+    frac[j] = x - i
+
+
 @njit(cache=True, error_model="numpy")
 def _phase_edges(sp: float, offset: np.ndarray, n_phases: int, at: np.ndarray,
                  frac: np.ndarray) -> None:
@@ -1271,33 +1280,40 @@ def _phase_edges(sp: float, offset: np.ndarray, n_phases: int, at: np.ndarray,
     """
     for ph in range(n_phases):
         for k in range(N_EDGES):
-            x = offset[ph] + PREAMBLE_EDGES_US[k] * sp  # >= 0
-            i = int(x)
-            at[ph * N_EDGES + k] = i
-            frac[ph * N_EDGES + k] = x - i
+            _split_edge(offset[ph] + PREAMBLE_EDGES_US[k] * sp, at, frac, ph * N_EDGES + k)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _edge_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
              j: int) -> float:
-    # Running integral of m up to edge j of a hit whose phases start from sample b = s - 1
-    # (_phase_edges; b + at[j] >= 0, so read unsigned as in _cum).
+    # Running integral of m up to edge j of a table of edges from whole sample b (the
+    # phases of a hit at b + 1, _phase_edges; the data chips of a start at b, _chip_edges;
+    # b + at[j] >= 0, so read unsigned as in _cum).
     uj = np.uint64(j)
     u = np.uint64(b + at[uj])
     return c[u] + frac[uj] * m[u]
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _preamble_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
-                 j: int, sp: float) -> tuple[float, float, float, float]:
-    # _preamble of the phase whose edges start at j (_phase_edges) of a hit at b + 1.
+def _windows_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
+                j: int) -> tuple[float, float, float, float, float]:
+    # The four pulse integrals and the whole preamble's of the phase whose edges start at j
+    # (_phase_edges) of a hit at b + 1 (pulse a: edges 2a, 2a + 1; the preamble: the first
+    # to the last).
     e0 = _edge_at(c, m, b, at, frac, j)
     pa = _edge_at(c, m, b, at, frac, j + 1) - e0
     pb = _edge_at(c, m, b, at, frac, j + 3) - _edge_at(c, m, b, at, frac, j + 2)
     pc = _edge_at(c, m, b, at, frac, j + 5) - _edge_at(c, m, b, at, frac, j + 4)
     pd = _edge_at(c, m, b, at, frac, j + 7) - _edge_at(c, m, b, at, frac, j + 6)
-    return _preamble_levels(pa, pb, pc, pd, _edge_at(c, m, b, at, frac, j + N_EDGES - 1) - e0,
-                            sp)
+    return pa, pb, pc, pd, _edge_at(c, m, b, at, frac, j + N_EDGES - 1) - e0
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _preamble_at(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
+                 j: int, sp: float) -> tuple[float, float, float, float]:
+    # _preamble of the phase whose edges start at j (_phase_edges) of a hit at b + 1.
+    pa, pb, pc, pd, span = _windows_at(c, m, b, at, frac, j)
+    return _preamble_levels(pa, pb, pc, pd, span, sp)
 
 
 @njit(cache=True, error_model="numpy")
@@ -1319,13 +1335,9 @@ def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
         j = ph * N_EDGES
         if b + at[np.uint64(j)] < 0:  # the phase starts before the buffer
             continue
-        e0 = _edge_at(c, m, b, at, frac, j)  # (pulse a: edges 2a, 2a + 1)
-        pa = _edge_at(c, m, b, at, frac, j + 1) - e0
-        pb = _edge_at(c, m, b, at, frac, j + 3) - _edge_at(c, m, b, at, frac, j + 2)
-        pc = _edge_at(c, m, b, at, frac, j + 5) - _edge_at(c, m, b, at, frac, j + 4)
-        pd = _edge_at(c, m, b, at, frac, j + 7) - _edge_at(c, m, b, at, frac, j + 6)
+        pa, pb, pc, pd, span = _windows_at(c, m, b, at, frac, j)
         pulses = pa + pb + pc + pd
-        quiet = _edge_at(c, m, b, at, frac, j + N_EDGES - 1) - e0 - pulses
+        quiet = span - pulses
         weakest = min(min(pa, pb), min(pc, pd))
         if weakest * quiet_len > gap_k * quiet and pulses > level:
             return True
@@ -1918,10 +1930,7 @@ def _chip_edges(d0: float, chip: float, at: np.ndarray, frac: np.ndarray) -> Non
     edge read; the fraction is that of d0 + k chip, not of p + d0 + k chip: the same
     within a rounding of the latter, ~1e-10 sample)."""
     for k in range(at.size):
-        x = d0 + k * chip  # >= 0
-        i = int(x)
-        at[k] = i
-        frac[k] = x - i
+        _split_edge(d0 + k * chip, at, frac, k)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -1929,14 +1938,9 @@ def _chip_pair(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.nd
                j: int) -> tuple[float, float]:
     # Bit j's first and second chip integrals of the frame at whole sample p >= 0 (its
     # edges 2j, 2j + 1, 2j + 2 from _chip_edges; read unsigned, as in _cum).
-    k = np.uint64(2 * j)
-    one = np.uint64(1)
-    u0 = np.uint64(p + at[k])
-    u1 = np.uint64(p + at[k + one])
-    u2 = np.uint64(p + at[k + one + one])
-    e0 = c[u0] + frac[k] * m[u0]
-    e1 = c[u1] + frac[k + one] * m[u1]
-    e2 = c[u2] + frac[k + one + one] * m[u2]
+    e0 = _edge_at(c, m, p, at, frac, 2 * j)
+    e1 = _edge_at(c, m, p, at, frac, 2 * j + 1)
+    e2 = _edge_at(c, m, p, at, frac, 2 * j + 2)
     return e1 - e0, e2 - e1
 
 
