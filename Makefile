@@ -44,10 +44,15 @@ apt-test:
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq --no-install-recommends $$missing; }
 
+# Most tests wait on real sockets, peer programs and vehicles flying in real time (the suite
+# keeps about 0.4 of a core busy), so they run in 3 worker processes (pytest-xdist): about 6
+# minutes here instead of 11.5. `make test TEST_WORKERS=0` runs them in one process.
+TEST_WORKERS ?= 3
+
 test: $(STAMP_TEST) apt-test warm
 	$(VPY) -m ruff check .
 	$(VPY) -m mypy
-	$(VPY) -m pytest -q
+	$(VPY) -m pytest -q -n $(TEST_WORKERS)
 
 bench: $(STAMP_TEST)
 	$(VPY) -m pip install --quiet -e '.[test,bench]'
