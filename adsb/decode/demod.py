@@ -42,6 +42,12 @@ PULSE_WIDTH_US = 0.5  # a preamble pulse is one chip
 # 2a + 1, the preamble ends at the last; its quiet parts are what lies in no pulse.
 PREAMBLE_EDGES_US = tuple(e for t in PULSES_US for e in (t, t + PULSE_WIDTH_US)) + (PREAMBLE_US,)
 N_EDGES = len(PREAMBLE_EDGES_US)
+CHIP_EDGES = 1 + 2 * 112  # the slicer's edges of a long frame: its start, then per bit two
+RANK_BITS = 8  # data bits a phase on a decoded frame's tail is ranked by (_score_phases)
+TABLE_EDGES = CHIP_EDGES + 3 * RANK_BITS  # a phase's row of the chip table: the slicer's
+# edges, then the ranking's (per bit its start, middle and end, as _data_chips adds them)
+CHIP_TABLE_FROM = 1024  # the chip table serves hits from this sample on (below: a frame
+# spans much of a binade, and the few hits there slice as before)
 QUIET_US = PREAMBLE_US - PULSE_WIDTH_US * len(PULSES_US)  # the quiet parts' length (6 us)
 NOISE_BLOCK = 1024  # samples per noise-floor block
 NOISE_SPAN = 4  # blocks each side averaged
@@ -990,6 +996,8 @@ class Phases(NamedTuple):
     offset: np.ndarray  # float64[MAX_PHASES]: each phase's start from s - 1 (_phase_offsets)
     edge_at: np.ndarray  # int64/float64[MAX_PHASES * N_EDGES]: each phase's preamble edges
     edge_frac: np.ndarray  # from s - 1, whole and fraction (_phase_edges)
+    chip_at: np.ndarray  # int64/float64[MAX_PHASES * TABLE_EDGES]: each phase's data-chip
+    chip_frac: np.ndarray  # edges from s - 1 for the hits of one binade (_chip_table)
 
 
 class Slicer(NamedTuple):
@@ -1045,7 +1053,9 @@ def _phases() -> Phases:
                   np.zeros(MAX_PHASES, np.bool_), np.empty(MAX_PHASES, np.int64),
                   np.empty(MAX_PHASES, np.int64), np.empty(2 * MAX_PHASES, np.int64),
                   np.zeros(MAX_PHASES, np.float64), np.zeros(MAX_PHASES * N_EDGES, np.int64),
-                  np.zeros(MAX_PHASES * N_EDGES, np.float64))
+                  np.zeros(MAX_PHASES * N_EDGES, np.float64),
+                  np.zeros(MAX_PHASES * TABLE_EDGES, np.int64),
+                  np.zeros(MAX_PHASES * TABLE_EDGES, np.float64))
 
 
 @njit(cache=True, error_model="numpy")
@@ -1345,11 +1355,27 @@ def _coarse_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _rank_contrast(c: np.ndarray, m: np.ndarray, b: int, at: np.ndarray, frac: np.ndarray,
+                   j0: int, sp: float) -> float:
+    # _data_chips(c, m, a, sp, RANK_BITS)[1] of the phase whose ranking edges start at j0
+    # of the chip table (_chip_table): the same integrals from the same floats.
+    con = 0.0
+    for j in range(RANK_BITS):
+        e = j0 + 3 * j
+        f0 = _edge_at(c, m, b, at, frac, e)
+        fm = _edge_at(c, m, b, at, frac, e + 1)
+        lo = fm - f0
+        hi = _edge_at(c, m, b, at, frac, e + 2) - fm
+        con += abs(lo - hi)
+    return con / (RANK_BITS * (0.5 * sp))
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
                   busy_end: float, soft_lo: float, soft_hi: float, p: KernelParams,
-                  pt: Phases) -> bool:
+                  pt: Phases, tab: bool) -> bool:
     """Test the preamble at every phase of the hit at s; True if any passes (each
-    phase's okph, corr, plev, relaxed and dcorr are set)."""
+    phase's okph, corr, plev, relaxed and dcorr are set; tab: pt's chip table holds s)."""
     okph = pt.okph
     relaxed = pt.relaxed
     corr = pt.corr
@@ -1385,7 +1411,11 @@ def _score_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float,
             if ph_tail and p.rank_data:
                 # The preamble is blurred by the frame before; rank phases by how cleanly
                 # the first data bits (after that frame) slice instead.
-                dcorr[ph] = _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, 8)[1]
+                if tab:
+                    dcorr[ph] = _rank_contrast(c, m, s - 1, pt.chip_at, pt.chip_frac,
+                                               ph * TABLE_EDGES + CHIP_EDGES, sp)
+                else:
+                    dcorr[ph] = _data_chips(c, m, t0 + PREAMBLE_US * sp, sp, RANK_BITS)[1]
     return any_ok
 
 
@@ -1436,24 +1466,84 @@ def _rank_phases(pt: Phases, n_phases: int, by_data: bool) -> None:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
+def _split_chip_edge(x: float, lo: int, at: np.ndarray, frac: np.ndarray, j: int) -> None:
+    # Edge j at x samples: its whole sample from lo into at[j], its fraction into frac[j],
+    # as _cum splits it (int(x), x - int(x)).
+    i = int(x)
+    at[j] = i - lo
+    frac[j] = x - i
+
+
+@njit(cache=True, error_model="numpy")
+def _chip_table(sp: float, offset: np.ndarray, n_phases: int, b: int, at: np.ndarray,
+                frac: np.ndarray) -> tuple[int, int, int]:
+    """The slicer's chip edges (_slice_phase) of every phase of the hits at s = b + 1 for
+    every b of b's binade [lo, top) = [2**k, 2**(k + 1)) that they fit, as whole samples
+    from b and fractions; returns (lo, top, hi): they hold for b in [lo, hi), and for b in
+    [hi, top) the slicer adds as before.
+
+    _slice_phase steps from edge to edge by float additions (a + half, a + sp, a += sp), so
+    each edge carries the rounding of those additions at its magnitude. Within one binade
+    the floats are an evenly spaced grid on which every whole number lies, so adding a
+    whole number to each operand shifts each rounded result by that number exactly: every
+    edge of a start b + x is b plus the edge of x computed from 2**k. The table holds those
+    from 2**k for the starts whose every edge stays below 2**(k + 1); each edge then splits
+    into a whole sample and a fraction once per binade, and each is the float the additions
+    give, bit for bit.
+    """
+    k = 0
+    while (1 << (k + 1)) <= b:
+        k += 1
+    lo = 1 << k
+    half = 0.5 * sp
+    last = 0.0
+    for ph in range(n_phases):
+        a = (lo + offset[ph]) + PREAMBLE_US * sp  # as _try_phases and _slice_phase from lo
+        j = ph * TABLE_EDGES
+        a0 = a
+        _split_chip_edge(a, lo, at, frac, j)
+        for bit in range(112):
+            _split_chip_edge(a + half, lo, at, frac, j + 1 + 2 * bit)
+            a += sp
+            _split_chip_edge(a, lo, at, frac, j + 2 + 2 * bit)
+        last = max(last, a - lo)
+        for bit in range(RANK_BITS):  # _data_chips from a0
+            x = a0 + bit * sp
+            k3 = j + CHIP_EDGES + 3 * bit
+            _split_chip_edge(x, lo, at, frac, k3)
+            _split_chip_edge(x + half, lo, at, frac, k3 + 1)
+            _split_chip_edge(x + sp, lo, at, frac, k3 + 2)
+    top = 1 << (k + 1)
+    return lo, top, max(lo, top - int(last) - 2)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
 def _slice_phase(c: np.ndarray, m: np.ndarray, t0: float, sp: float, df_spill: float,
                  fix_df: bool, chip_lo: np.ndarray, chip_hi: np.ndarray,
-                 msg: np.ndarray) -> int:
+                 msg: np.ndarray, tab: bool, b: int, at: np.ndarray, frac: np.ndarray,
+                 j0: int) -> int:
     """Slice the frame starting at t0 chip against chip into msg (chip integrals into
     chip_lo/chip_hi); returns nbits, 0 if the DF is not Mode S.
 
+    With tab, its edges are read from the table of its phase (at, frac from j0, b =
+    int(t0)'s hit's s - 1: _chip_table), the same floats the additions give.
     With fix_df a DF that is not Mode S goes on if, with the neighbours' spill (df_spill)
     taken off, it is 11, 17 or 18 (a spill look must then make it clean).
     """
     half = 0.5 * sp
     a = t0 + PREAMBLE_US * sp
     nbits = 112
-    fa = _cum(c, m, a)
+    fa = _edge_at(c, m, b, at, frac, j0) if tab else _cum(c, m, a)
     for byte in range(14):
         v = 0
         for k in range(8):
-            fm = _cum(c, m, a + half)
-            fb = _cum(c, m, a + sp)
+            if tab:
+                e = j0 + 1 + 2 * (byte * 8 + k)
+                fm = _edge_at(c, m, b, at, frac, e)
+                fb = _edge_at(c, m, b, at, frac, e + 1)
+            else:
+                fm = _cum(c, m, a + half)
+                fb = _cum(c, m, a + sp)
             lo = fm - fa
             hi = fb - fm
             fa = fb
@@ -1573,9 +1663,10 @@ def _judge_phase(w: Slicer, nbits: int, lev: float, relaxed: bool, weak: bool, s
 @njit(cache=True, error_model="numpy", inline="always")
 def _try_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float, on_tail: bool,
                 t0_s: float, rate_hz: float, p: KernelParams, tabs: CrcTables, ic: IcaoTable,
-                pt: Phases, w: Slicer,
-                best: np.ndarray) -> tuple[int, int, float, int, float, float]:
-    """Slice and score the best-ranked passing phases (the best frame goes to best).
+                pt: Phases, w: Slicer, best: np.ndarray,
+                tab: bool) -> tuple[int, int, float, int, float, float]:
+    """Slice and score the best-ranked passing phases (the best frame goes to best;
+    tab: the slicer reads its edges from pt's chip table, which holds them for s).
 
     Returns (score, bits fixed, start) of the best, and (length, start, level) of the
     best-ranked phase with a Mode S DF (length 0: none).
@@ -1605,7 +1696,8 @@ def _try_phases(c: np.ndarray, m: np.ndarray, s: int, sp: float, nl: float, on_t
         t0 = _phase_at(s, ph, pt.offset)
         tried += 1
         nbits = _slice_phase(c, m, t0, sp, p.isi * plev[ph] * half, fix_df, w.chip_lo,
-                             w.chip_hi, w.msg)
+                             w.chip_hi, w.msg, tab, s - 1, pt.chip_at, pt.chip_frac,
+                             ph * TABLE_EDGES)
         if nbits == 0:
             continue
         t_s = t0_s + (t0 / rate_hz)
@@ -1847,6 +1939,9 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     pw = borrowed(pw_own)
     acc = borrowed(acc_own)
     rel, slack = _pulse_sum_slack(m, sp, pw.size // MAX_PHASES)
+    # The binade of s - 1 the slicer's chip table holds ([chip_known_lo, chip_known_hi)),
+    # and the starts it fits ([chip_lo, chip_hi)); none yet.
+    chip_known_lo = chip_known_hi = chip_lo = chip_hi = 0
     pulse_k = 4.0 * (0.5 * sp) * p.pulse_to_noise  # the pulse sum's threshold per noise mean
     while s < last:
         on_tail = (s < busy_end) | ((soft_lo <= s) & (s < soft_hi))
@@ -1872,13 +1967,18 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
                 and not _coarse_phases(c, m, s, sp, nl, p, pt.edge_at, pt.edge_frac)):
             s += 1
             continue
-        if not _score_phases(c, m, s, sp, nl, busy_end, soft_lo, soft_hi, p, pt):
+        if s - 1 >= CHIP_TABLE_FROM and not chip_known_lo <= s - 1 < chip_known_hi:
+            chip_known_lo, chip_known_hi, chip_hi = _chip_table(
+                sp, pt.offset, p.n_phases, s - 1, pt.chip_at, pt.chip_frac)
+            chip_lo = chip_known_lo
+        tab = chip_lo <= s - 1 < chip_hi
+        if not _score_phases(c, m, s, sp, nl, busy_end, soft_lo, soft_hi, p, pt, tab):
             s += 1
             continue
         stats[0] += 1
         _rank_phases(pt, p.n_phases, on_tail and p.rank_data)
         best_score, best_fix, best_t0, f_nb, f_t0, f_lev = _try_phases(
-            c, m, s, sp, nl, on_tail, t0_s, rate_hz, p, tabs, ic, pt, w, best)
+            c, m, s, sp, nl, on_tail, t0_s, rate_hz, p, tabs, ic, pt, w, best, tab)
         if best_score < S_CLEAN11 and sp == 2.0:
             best_score, best_fix, best_t0 = _try_sample_starts(
                 m, s, nl, busy_end, on_tail, t0_s, rate_hz, p, tabs, ic, pt, w, back, seq,
