@@ -2044,13 +2044,14 @@ def _chip_pair(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.nd
     return e1 - e0, e2 - e1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _sync_df(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.ndarray,
              chip: float, nl: float) -> int:
     # The DF of a frame starting at whole sample p (its data chips' edges at, frac) if it
     # is 11, 17 or 18 and its first 5 bits are lit (their pulses average SYNC_LEVEL noise
     # means); else 0. A start is given up at the first bit that fits none of 01011, 10001,
-    # 10010 (nearly every start).
+    # 10010 (nearly every start). Inlined: called for every start the gate passes, a call
+    # copied its five arrays' descriptors (some 30 words) onto the stack each time.
     df = 0
     hi = 0.0
     for j in range(5):
