@@ -623,3 +623,42 @@ def test_magnitude_compiled_lookup_is_numpys() -> None:
             ref = want if not isinstance(src, memoryview) else \
                 iq._LUT[fmt][np.frombuffer(src, "<u2")]
             assert got.dtype == np.float32 and np.array_equal(got, ref)
+
+
+@pytest.mark.parametrize("rate_hz", [2.0e6, 2.4e6, 8.0e6])
+def test_the_chip_table_holds_the_slicers_edges_bit_for_bit(rate_hz: float) -> None:
+    # The slicer reads its edges from a table made once per binade of the hit's start
+    # (demod._chip_table): each must be the float the additions it replaces give, from
+    # any start of the range the table says it holds.
+    from adsb.decode import demod
+
+    sp = rate_hz / 1e6
+    half = 0.5 * sp
+    offset = np.zeros(demod.MAX_PHASES)
+    demod._phase_offsets(32, offset)
+    at = np.zeros(demod.MAX_PHASES * demod.TABLE_EDGES, np.int64)
+    frac = np.zeros(demod.MAX_PHASES * demod.TABLE_EDGES)
+    rng = np.random.default_rng(7)
+
+    def split(x: float) -> tuple[int, float]:
+        return int(x), x - int(x)  # as demod._cum splits an edge
+
+    for b0 in (demod.CHIP_TABLE_FROM, 5_000, 131_089, 262_100):
+        lo, top, hi = demod._chip_table(sp, offset, 32, b0, at, frac)
+        assert lo <= b0 < top == 2 * lo
+        assert lo < hi < top - (demod.PREAMBLE_US + 112) * sp
+        for b in [lo, hi - 1, *rng.integers(lo, hi, 20)]:
+            for ph in (0, 5, 31):
+                j = ph * demod.TABLE_EDGES
+                a = (float(b) + offset[ph]) + demod.PREAMBLE_US * sp  # _try_phases's start
+                a0 = a
+                want = [split(a)]
+                for _ in range(112):
+                    want += [split(a + half), split(a + sp)]
+                    a += sp
+                for bit in range(demod.RANK_BITS):  # the ranking's edges (_data_chips)
+                    x = a0 + bit * sp
+                    want += [split(x), split(x + half), split(x + sp)]
+                got = [(int(b + at[j + k]), float(frac[j + k]))
+                       for k in range(demod.TABLE_EDGES)]
+                assert got == want, (b, ph)
