@@ -1525,8 +1525,9 @@ def _slice_phase(c: np.ndarray, m: np.ndarray, t0: float, sp: float, df_spill: f
     """Slice the frame starting at t0 chip against chip into msg (chip integrals into
     chip_lo/chip_hi); returns nbits, 0 if the DF is not Mode S.
 
-    With tab, its edges are read from the table of its phase (at, frac from j0, b =
-    int(t0)'s hit's s - 1: _chip_table), the same floats the additions give.
+    With tab, its edges are read from its phase's row of the chip table instead (at and
+    frac from j0, whole samples from b, the hit's s - 1: _chip_table), the same floats the
+    additions give.
     With fix_df a DF that is not Mode S goes on if, with the neighbours' spill (df_spill)
     taken off, it is 11, 17 or 18 (a spill look must then make it clean).
     """
