@@ -138,14 +138,24 @@ def main() -> int:
         data = tmp / "perf.data"
         perf = subprocess.Popen(["perf", "record", "-q", "-F", "4999", "-p", str(os.getpid()),
                                  "-o", str(data)])
-        time.sleep(1.0)  # perf attaches
+        time.sleep(1.0)  # perf attaches (it says nothing when it has)
+        if perf.poll() is not None:
+            print(f"kernel_profile: perf record exited ({perf.returncode}) before the "
+                  "decode: may it attach to this process? (kernel.perf_event_paranoid, "
+                  "or run as root)", file=sys.stderr)
+            return 2
         t = time.process_time()
         frames = decode(raw * a.copies, a.rate)
         cpu_s = time.process_time() - t
         perf.send_signal(signal.SIGINT)
         perf.wait()
-        ips = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip"],
-                             capture_output=True, text=True, check=True).stdout.split()
+        script = subprocess.run(["perf", "script", "-i", str(data), "-F", "ip"],
+                                capture_output=True, text=True)
+        ips = script.stdout.split()
+        if script.returncode != 0 or not ips:
+            print(f"kernel_profile: perf recorded no samples ({script.stderr.strip()})",
+                  file=sys.stderr)
+            return 2
     starts = [s for s, _, _ in spans]
     counts: collections.Counter[str] = collections.Counter()
     for ip_text in ips:
