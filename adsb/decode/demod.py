@@ -1268,11 +1268,12 @@ COARSE_STEP = 4  # the coarse test tries every COARSE_STEP-th phase
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _split_edge(x: float, at: np.ndarray, frac: np.ndarray, j: int) -> None:
-    # Edge j at x >= 0 samples from a whole sample: its whole part into at[j], the rest
-    # (0 <= frac < 1) into frac[j] (_phase_edges, _chip_edges; read back by _edge_at).
+def _split_edge(x: float, at: np.ndarray, frac: np.ndarray, j: int, origin: int = 0) -> None:
+    # Edge j at x >= 0 samples: its whole sample from origin into at[j], the rest
+    # (0 <= frac < 1) into frac[j], as _cum splits it (int(x), x - int(x)) (_phase_edges,
+    # _chip_edges, _chip_table; read back by _edge_at).
     i = int(x)
-    at[j] = i
+    at[j] = i - origin
     frac[j] = x - i
 
 
@@ -1465,15 +1466,6 @@ def _rank_phases(pt: Phases, n_phases: int, by_data: bool) -> None:
         order[i] = merged[i]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _split_chip_edge(x: float, lo: int, at: np.ndarray, frac: np.ndarray, j: int) -> None:
-    # Edge j at x samples: its whole sample from lo into at[j], its fraction into frac[j],
-    # as _cum splits it (int(x), x - int(x)).
-    i = int(x)
-    at[j] = i - lo
-    frac[j] = x - i
-
-
 @njit(cache=True, error_model="numpy")
 def _chip_table(sp: float, offset: np.ndarray, n_phases: int, b: int, at: np.ndarray,
                 frac: np.ndarray) -> tuple[int, int, int]:
@@ -1501,18 +1493,18 @@ def _chip_table(sp: float, offset: np.ndarray, n_phases: int, b: int, at: np.nda
         a = (lo + offset[ph]) + PREAMBLE_US * sp  # as _try_phases and _slice_phase from lo
         j = ph * TABLE_EDGES
         a0 = a
-        _split_chip_edge(a, lo, at, frac, j)
+        _split_edge(a, at, frac, j, lo)
         for bit in range(112):
-            _split_chip_edge(a + half, lo, at, frac, j + 1 + 2 * bit)
+            _split_edge(a + half, at, frac, j + 1 + 2 * bit, lo)
             a += sp
-            _split_chip_edge(a, lo, at, frac, j + 2 + 2 * bit)
+            _split_edge(a, at, frac, j + 2 + 2 * bit, lo)
         last = max(last, a - lo)
         for bit in range(RANK_BITS):  # _data_chips from a0
             x = a0 + bit * sp
             k3 = j + CHIP_EDGES + 3 * bit
-            _split_chip_edge(x, lo, at, frac, k3)
-            _split_chip_edge(x + half, lo, at, frac, k3 + 1)
-            _split_chip_edge(x + sp, lo, at, frac, k3 + 2)
+            _split_edge(x, at, frac, k3, lo)
+            _split_edge(x + half, at, frac, k3 + 1, lo)
+            _split_edge(x + sp, at, frac, k3 + 2, lo)
     top = 1 << (k + 1)
     return lo, top, max(lo, top - int(last) - 2)
 
@@ -1940,9 +1932,9 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
     pw = borrowed(pw_own)
     acc = borrowed(acc_own)
     rel, slack = _pulse_sum_slack(m, sp, pw.size // MAX_PHASES)
-    # The binade of s - 1 the slicer's chip table holds ([chip_known_lo, chip_known_hi)),
-    # and the starts it fits ([chip_lo, chip_hi)); none yet.
-    chip_known_lo = chip_known_hi = chip_lo = chip_hi = 0
+    # The binade of s - 1 the slicer's chip table was made for ([chip_lo, chip_top)), and
+    # the starts of it the table fits ([chip_lo, chip_hi)); none yet.
+    chip_lo = chip_top = chip_hi = 0
     pulse_k = 4.0 * (0.5 * sp) * p.pulse_to_noise  # the pulse sum's threshold per noise mean
     while s < last:
         on_tail = (s < busy_end) | ((soft_lo <= s) & (s < soft_hi))
@@ -1968,10 +1960,9 @@ def demodulate(m, c, start, stop, sp, noise, t0_s, rate_hz, params,
                 and not _coarse_phases(c, m, s, sp, nl, p, pt.edge_at, pt.edge_frac)):
             s += 1
             continue
-        if s - 1 >= CHIP_TABLE_FROM and not chip_known_lo <= s - 1 < chip_known_hi:
-            chip_known_lo, chip_known_hi, chip_hi = _chip_table(
-                sp, pt.offset, p.n_phases, s - 1, pt.chip_at, pt.chip_frac)
-            chip_lo = chip_known_lo
+        if s - 1 >= CHIP_TABLE_FROM and not chip_lo <= s - 1 < chip_top:
+            chip_lo, chip_top, chip_hi = _chip_table(sp, pt.offset, p.n_phases, s - 1,
+                                                     pt.chip_at, pt.chip_frac)
         tab = chip_lo <= s - 1 < chip_hi
         if not _score_phases(c, m, s, sp, nl, busy_end, soft_lo, soft_hi, p, pt, tab):
             s += 1
