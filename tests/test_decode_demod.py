@@ -482,6 +482,31 @@ def test_coarse_phase_test_loses_no_frame() -> None:
     assert (found["full"] & ~found["fast"]).sum() <= 2
 
 
+def test_stage1_weakest_pulse_test_stops_hits_in_data_and_loses_no_frame() -> None:
+    # Stage 1's weakest-pulse test stops most hits inside other frames' data (modes1.bin,
+    # a dense real capture), and the frames are those without it (near the threshold too).
+    from adsb.decode.demod import DemodParams
+
+    data = MODES1.read_bytes()
+    rng = np.random.default_rng(47)
+    iq, _ = scene(rng, 2.4e6, frame_mix(rng, 900), (9.0, 13.0))
+    for raw, rate in ((data, 2.0e6), (to_bytes(iq, "cu8"), 2.4e6)):
+        frames = {}
+        hits = {}
+        for w in (0.0, DemodParams().stage1_weakest):
+            st = DecodeStats()
+            got = list(decode_iq([raw], rate, "cu8", stats=st,
+                                 params=DemodParams(stage1_weakest=w)))
+            frames[w] = sorted((f.data, round(f.t_s * rate)) for f in got)
+            hits[w] = st.candidates
+        off, on = frames.values()
+        assert len(on) == len(off) and [d for d, _ in on] == [d for d, _ in off]
+        assert all(abs(a - b) <= 1 for (_, a), (_, b) in zip(on, off, strict=True))
+        if rate == 2.0e6:
+            assert len(on) >= 382
+            assert hits[DemodParams().stage1_weakest] < 0.75 * hits[0.0]
+
+
 def test_feeding_after_flush_goes_on_with_the_sample_clock() -> None:
     # A source that flushes at a pause and then resumes: the frames after the pause keep
     # their true stream times.

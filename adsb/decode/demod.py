@@ -68,6 +68,7 @@ class KernelParams(NamedTuple):
     stage1_k: float
     stage1_sum: float
     stage1_gap: float
+    stage1_weakest: float
     isi: float
     repair_rank: int
     repair_snr: float
@@ -90,6 +91,7 @@ class DemodParams:
     stage1_k: float = 1.0  # first preamble pulse sample over this many noise means
     stage1_sum: float = 4.6  # the four pulse samples sum over this many times that
     stage1_gap: float = 0.45  # mean quiet-part sample over mean pulse sample, at most
+    stage1_weakest: float = 0.6  # weakest pulse sample over mean quiet-part sample, at least
     isi: float = 0.15  # spill of a pulse into a neighbouring chip, as a share of its level
     repair_rank: int = 8  # in a faint frame, a repaired bit must be among this many
     repair_snr: float = 3.0  # least certain bits; faint: pulses under this many noise means
@@ -1131,6 +1133,7 @@ def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: Ker
     g5 = np.uint64(off[9])
     sum_thr = p.stage1_sum * thr
     gap_k = p.stage1_gap * 6.0
+    weak_k = p.stage1_weakest
     base = np.uint64(s0)
     kb = np.uint64(k0)
     for j in range(n):
@@ -1141,8 +1144,12 @@ def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: Ker
         q3 = max(m[i + o3], m[i + o3 + one])
         qs = q0 + q1 + q2 + q3
         gq = m[i + g0] + m[i + g1] + m[i + g2] + m[i + g3] + m[i + g4] + m[i + g5]
+        weakest = min(min(q0, q1), min(q2, q3))
         pulses = (not qs < sum_thr) & (not q0 < thr)
-        quiet = not gq * 4.0 > gap_k * qs
+        # The quiet parts low against the pulses' mean and against the weakest pulse: in
+        # another frame's data the six samples hold about half its pulses, and one of the
+        # four pulse samples often falls on a chip without one.
+        quiet = (not gq * 4.0 > gap_k * qs) & (not gq * weak_k > 6.0 * weakest)
         codes[kb + np.uint64(j)] = np.uint8(pulses) | (np.uint8(quiet) << np.uint8(1))
 
 
@@ -1165,8 +1172,9 @@ def _stage1_codes(m: np.ndarray, start: int, last: int, off: tuple, noise: np.nd
 def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
     # The four pulses (each the larger of two samples) must sum to stage1_sum times the
     # threshold, the first must clear it, and (unless on a decoded frame's tail, whose
-    # pulses fill them) the six quiet-part samples must be low against the pulses: this
-    # stops most hits inside other frames' data. ~3 % of noise samples pass.
+    # pulses fill them) the six quiet-part samples must be low against the pulses' mean
+    # and their weakest: this stops most hits inside other frames' data. ~3 % of noise
+    # samples pass.
     c = codes[np.uint64(k)]  # (k >= 0: unsigned, no wrap-around of a negative index)
     return (c & S1_PULSES) != 0 and (on_tail or (c & S1_QUIET) != 0)
 
