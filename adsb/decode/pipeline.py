@@ -204,6 +204,33 @@ class Decoder:
             self._busy_end_abs = max(self._busy_end_abs, base + float(allend.max()))
         return n1
 
+    def _frames(self, base: int, msg: np.ndarray, pos: np.ndarray, rssi: np.ndarray,
+                fix: np.ndarray) -> list[Frame]:
+        # The kernels' frames (starts in samples from base) as Frames, in time order (a
+        # frame recovered from under its successor's preamble comes after it: sort). The
+        # arithmetic is done on whole arrays, each element as Python floats would do it
+        # (np.rint rounds half to even, as round does); only the level is rounded one by
+        # one (round(x, 1) is correctly rounded, np.round is not).
+        order = np.argsort(pos, kind="stable")
+        msg = msg[order]
+        start = base + pos[order]
+        # Beast convention: the clock at the end of bit 56.
+        tick = BEAST_CLOCK_HZ / self.rate_hz
+        stamps = np.rint((start + (demod.PREAMBLE_US + 56) * self._sp) * tick).astype(np.int64)
+        t_s = self.t_start_s + start / self.rate_hz
+        dfs = (msg[:, 0] >> 3).tolist()
+        blob = msg.tobytes()
+        by_df = self.stats.by_df
+        frames = []
+        for i, (df, stamp, t, level, bits) in enumerate(zip(
+                dfs, stamps.tolist(), t_s.tolist(), rssi[order].tolist(), fix[order].tolist(),
+                strict=True)):
+            by_df[df] = by_df.get(df, 0) + 1
+            at = 14 * i
+            frames.append(Frame(blob[at:at + (14 if df >= 16 else 7)], stamp, t,
+                                round(level, 1), bits))
+        return frames
+
     def _scan(self, buf: np.ndarray, stop: int) -> list[Frame]:
         base = self._tail_abs
         start = self._next_abs - base
@@ -237,24 +264,8 @@ class Decoder:
         if self.sync:
             nout = self._sync(buf, c, base, start, stop, noise, t0_s, nout,
                               out_msg, out_pos, out_rssi, out_fix)
-        frames = []
-        tick = BEAST_CLOCK_HZ / self.rate_hz
-        # A frame recovered from under its successor's preamble comes after it: sort.
-        for i in np.argsort(out_pos[:nout], kind="stable"):
-            df = int(out_msg[i, 0]) >> 3
-            nbytes = 14 if df >= 16 else 7
-            pos = base + float(out_pos[i])
-            self.stats.by_df[df] = self.stats.by_df.get(df, 0) + 1
-            frames.append(
-                Frame(
-                    data=out_msg[i, :nbytes].tobytes(),
-                    # Beast convention: the clock at the end of bit 56.
-                    timestamp_12mhz=int(round((pos + (demod.PREAMBLE_US + 56) * self._sp) * tick)),
-                    t_s=self.t_start_s + pos / self.rate_hz,
-                    rssi_dbfs=round(float(out_rssi[i]), 1),
-                    corrected_bits=int(out_fix[i]),
-                )
-            )
+        frames = self._frames(base, out_msg[:nout], out_pos[:nout], out_rssi[:nout],
+                              out_fix[:nout])
         keep = max(min(s_next, stop) - 2 - self._back, 0)
         self._tail = buf[keep:].copy()
         self._tail_abs = base + keep
