@@ -2078,32 +2078,50 @@ def _slice_chips(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.
 
 
 @njit(cache=True, error_model="numpy")
-def _gate_block(m: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
-                gate: np.ndarray, k0: int) -> None:
+def _gate_block(m: np.ndarray, c: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
+                at: np.ndarray, frac: np.ndarray, gate: np.ndarray, k0: int) -> None:
     # The header-search gate of starts p0 .. p0+n-1 (one noise block: one threshold) into
-    # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse. No branch and
-    # unsigned indices, so the loop is vectorised.
+    # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse, and the first
+    # three bits, sliced as _sync_df slices them (the same edges, the same arithmetic), can
+    # begin a DF 11, 17 or 18 (01011, 10001, 10010: bit 1 is not bit 0, bit 2 is 0), which
+    # three starts in four fail. No branch and unsigned indices, so the loop is vectorised.
     base = np.uint64(p0)
     ua = np.uint64(oa)
     ub = np.uint64(ob)
     kb = np.uint64(k0)
+    a0, a1, a2, a3 = np.uint64(at[0]), np.uint64(at[1]), np.uint64(at[2]), np.uint64(at[3])
+    a4, a5, a6 = np.uint64(at[4]), np.uint64(at[5]), np.uint64(at[6])
+    f0, f1, f2, f3, f4, f5, f6 = frac[0], frac[1], frac[2], frac[3], frac[4], frac[5], frac[6]
     for j in range(n):
         i = base + np.uint64(j)
-        gate[kb + np.uint64(j)] = not max(m[i + ua], m[i + ub]) < thr
+        lit = not max(m[i + ua], m[i + ub]) < thr
+        e0 = c[i + a0] + f0 * m[i + a0]
+        e1 = c[i + a1] + f1 * m[i + a1]
+        e2 = c[i + a2] + f2 * m[i + a2]
+        e3 = c[i + a3] + f3 * m[i + a3]
+        e4 = c[i + a4] + f4 * m[i + a4]
+        e5 = c[i + a5] + f5 * m[i + a5]
+        e6 = c[i + a6] + f6 * m[i + a6]
+        bit0 = e1 - e0 > e2 - e1
+        bit1 = e3 - e2 > e4 - e3
+        bit2 = e5 - e4 > e6 - e5
+        gate[kb + np.uint64(j)] = lit & (bit0 != bit1) & (not bit2)
 
 
 @njit(cache=True, error_model="numpy")
-def _gate_codes(m: np.ndarray, start: int, lim: int, oa: int, ob: int,
-                noise: np.ndarray) -> np.ndarray:
+def _gate_codes(m: np.ndarray, c: np.ndarray, start: int, lim: int, oa: int, ob: int,
+                noise: np.ndarray, at: np.ndarray, frac: np.ndarray) -> np.ndarray:
     """The gate of every start in [start, lim) at once (gate[p - start]), the threshold
-    SYNC_LEVEL noise means of the block of sample p + oa."""
+    SYNC_LEVEL noise means of the block of sample p + oa; at, frac: the data chips'
+    edges (_chip_edges)."""
     gate = np.zeros(max(lim - start, 0), np.bool_)
     p = start
     last_b = noise.size - 1
     while p < lim:
         b = (p + oa) // NOISE_BLOCK
         e = lim if b >= last_b else min(lim, (b + 1) * NOISE_BLOCK - oa)
-        _gate_block(m, p, e - p, oa, ob, SYNC_LEVEL * noise[min(b, last_b)], gate, p - start)
+        _gate_block(m, c, p, e - p, oa, ob, SYNC_LEVEL * noise[min(b, last_b)], at, frac,
+                    gate, p - start)
         p = e
     return gate
 
@@ -2164,7 +2182,8 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     fb = (d0 + chip) - ob
     fast = (0 <= start and lim < (1 << 31) and (fa == 0.0 or 1e-6 < fa < 1.0 - 1e-6)
             and ((fa == 0.0 and fb == 0.0) or 1e-6 < fb < 1.0 - 1e-6))
-    gate_own = _gate_codes(m, start, lim, oa, ob, noise) if fast else np.zeros(0, np.bool_)
+    gate_own = (_gate_codes(m, c, start, lim, oa, ob, noise, at, frac) if fast
+                else np.zeros(0, np.bool_))
     gate = borrowed(gate_own)
     while p < lim:
         if fast and not gate[np.uint64(p - start)]:  # most starts: a quick skip (p >= start)
