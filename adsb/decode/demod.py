@@ -2082,16 +2082,18 @@ def _gate_block(m: np.ndarray, c: np.ndarray, p0: int, n: int, oa: int, ob: int,
                 at: np.ndarray, frac: np.ndarray, gate: np.ndarray, k0: int) -> None:
     # The header-search gate of starts p0 .. p0+n-1 (one noise block: one threshold) into
     # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse, and the first
-    # three bits, sliced as _sync_df slices them (the same edges, the same arithmetic), can
-    # begin a DF 11, 17 or 18 (01011, 10001, 10010: bit 1 is not bit 0, bit 2 is 0), which
-    # three starts in four fail. No branch and unsigned indices, so the loop is vectorised.
+    # five bits, sliced as _sync_df slices them (the same edges, the same arithmetic), are a
+    # DF 11, 17 or 18 (01011, 10001, 10010), which some 29 starts in 32 fail. No branch and
+    # unsigned indices, so the loop is vectorised.
     base = np.uint64(p0)
     ua = np.uint64(oa)
     ub = np.uint64(ob)
     kb = np.uint64(k0)
     a0, a1, a2, a3 = np.uint64(at[0]), np.uint64(at[1]), np.uint64(at[2]), np.uint64(at[3])
-    a4, a5, a6 = np.uint64(at[4]), np.uint64(at[5]), np.uint64(at[6])
+    a4, a5, a6, a7 = np.uint64(at[4]), np.uint64(at[5]), np.uint64(at[6]), np.uint64(at[7])
+    a8, a9, a10 = np.uint64(at[8]), np.uint64(at[9]), np.uint64(at[10])
     f0, f1, f2, f3, f4, f5, f6 = frac[0], frac[1], frac[2], frac[3], frac[4], frac[5], frac[6]
+    f7, f8, f9, f10 = frac[7], frac[8], frac[9], frac[10]
     for j in range(n):
         i = base + np.uint64(j)
         lit = not max(m[i + ua], m[i + ub]) < thr
@@ -2102,10 +2104,20 @@ def _gate_block(m: np.ndarray, c: np.ndarray, p0: int, n: int, oa: int, ob: int,
         e4 = c[i + a4] + f4 * m[i + a4]
         e5 = c[i + a5] + f5 * m[i + a5]
         e6 = c[i + a6] + f6 * m[i + a6]
+        e7 = c[i + a7] + f7 * m[i + a7]
+        e8 = c[i + a8] + f8 * m[i + a8]
+        e9 = c[i + a9] + f9 * m[i + a9]
+        e10 = c[i + a10] + f10 * m[i + a10]
         bit0 = e1 - e0 > e2 - e1
         bit1 = e3 - e2 > e4 - e3
         bit2 = e5 - e4 > e6 - e5
-        gate[kb + np.uint64(j)] = lit & (bit0 != bit1) & (not bit2)
+        bit3 = e7 - e6 > e8 - e7
+        bit4 = e9 - e8 > e10 - e9
+        # 01011 or 10001 or 10010: bit 1 is not bit 0, bit 2 is 0; after 0, bits 3-4 are
+        # 11; after 1, bits 3-4 differ.
+        df_ok = (bit0 != bit1) & (not bit2) & ((bit0 & (bit3 != bit4)) | (
+            (not bit0) & bit3 & bit4))
+        gate[kb + np.uint64(j)] = lit & df_ok
 
 
 @njit(cache=True, error_model="numpy")
