@@ -68,6 +68,7 @@ class KernelParams(NamedTuple):
     stage1_k: float
     stage1_sum: float
     stage1_gap: float
+    stage1_weakest: float
     isi: float
     repair_rank: int
     repair_snr: float
@@ -90,6 +91,7 @@ class DemodParams:
     stage1_k: float = 1.0  # first preamble pulse sample over this many noise means
     stage1_sum: float = 4.6  # the four pulse samples sum over this many times that
     stage1_gap: float = 0.45  # mean quiet-part sample over mean pulse sample, at most
+    stage1_weakest: float = 0.6  # weakest pulse sample over mean quiet-part sample, at least
     isi: float = 0.15  # spill of a pulse into a neighbouring chip, as a share of its level
     repair_rank: int = 8  # in a faint frame, a repaired bit must be among this many
     repair_snr: float = 3.0  # least certain bits; faint: pulses under this many noise means
@@ -1131,6 +1133,7 @@ def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: Ker
     g5 = np.uint64(off[9])
     sum_thr = p.stage1_sum * thr
     gap_k = p.stage1_gap * 6.0
+    weak_k = p.stage1_weakest
     base = np.uint64(s0)
     kb = np.uint64(k0)
     for j in range(n):
@@ -1141,8 +1144,12 @@ def _stage1_block(m: np.ndarray, s0: int, n: int, off: tuple, thr: float, p: Ker
         q3 = max(m[i + o3], m[i + o3 + one])
         qs = q0 + q1 + q2 + q3
         gq = m[i + g0] + m[i + g1] + m[i + g2] + m[i + g3] + m[i + g4] + m[i + g5]
+        weakest = min(min(q0, q1), min(q2, q3))
         pulses = (not qs < sum_thr) & (not q0 < thr)
-        quiet = not gq * 4.0 > gap_k * qs
+        # The quiet parts low against the pulses' mean and against the weakest pulse: in
+        # another frame's data the six samples hold about half its pulses, and one of the
+        # four pulse samples often falls on a chip without one.
+        quiet = (not gq * 4.0 > gap_k * qs) & (not gq * weak_k > 6.0 * weakest)
         codes[kb + np.uint64(j)] = np.uint8(pulses) | (np.uint8(quiet) << np.uint8(1))
 
 
@@ -1165,8 +1172,9 @@ def _stage1_codes(m: np.ndarray, start: int, last: int, off: tuple, noise: np.nd
 def _stage1(codes: np.ndarray, k: int, on_tail: bool) -> bool:
     # The four pulses (each the larger of two samples) must sum to stage1_sum times the
     # threshold, the first must clear it, and (unless on a decoded frame's tail, whose
-    # pulses fill them) the six quiet-part samples must be low against the pulses: this
-    # stops most hits inside other frames' data. ~3 % of noise samples pass.
+    # pulses fill them) the six quiet-part samples must be low against the pulses' mean
+    # and their weakest: this stops most hits inside other frames' data. ~3 % of noise
+    # samples pass.
     c = codes[np.uint64(k)]  # (k >= 0: unsigned, no wrap-around of a negative index)
     return (c & S1_PULSES) != 0 and (on_tail or (c & S1_QUIET) != 0)
 
@@ -2070,32 +2078,62 @@ def _slice_chips(c: np.ndarray, m: np.ndarray, p: int, at: np.ndarray, frac: np.
 
 
 @njit(cache=True, error_model="numpy")
-def _gate_block(m: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
-                gate: np.ndarray, k0: int) -> None:
+def _gate_block(m: np.ndarray, c: np.ndarray, p0: int, n: int, oa: int, ob: int, thr: float,
+                at: np.ndarray, frac: np.ndarray, gate: np.ndarray, k0: int) -> None:
     # The header-search gate of starts p0 .. p0+n-1 (one noise block: one threshold) into
-    # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse. No branch and
+    # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse, and the first
+    # five bits, sliced as _sync_df slices them (the same edges, the same arithmetic), are a
+    # DF 11, 17 or 18 (01011, 10001, 10010), which some 29 starts in 32 fail. No branch and
     # unsigned indices, so the loop is vectorised.
     base = np.uint64(p0)
     ua = np.uint64(oa)
     ub = np.uint64(ob)
     kb = np.uint64(k0)
+    a0, a1, a2, a3 = np.uint64(at[0]), np.uint64(at[1]), np.uint64(at[2]), np.uint64(at[3])
+    a4, a5, a6, a7 = np.uint64(at[4]), np.uint64(at[5]), np.uint64(at[6]), np.uint64(at[7])
+    a8, a9, a10 = np.uint64(at[8]), np.uint64(at[9]), np.uint64(at[10])
+    f0, f1, f2, f3, f4, f5, f6 = frac[0], frac[1], frac[2], frac[3], frac[4], frac[5], frac[6]
+    f7, f8, f9, f10 = frac[7], frac[8], frac[9], frac[10]
     for j in range(n):
         i = base + np.uint64(j)
-        gate[kb + np.uint64(j)] = not max(m[i + ua], m[i + ub]) < thr
+        lit = not max(m[i + ua], m[i + ub]) < thr
+        e0 = c[i + a0] + f0 * m[i + a0]
+        e1 = c[i + a1] + f1 * m[i + a1]
+        e2 = c[i + a2] + f2 * m[i + a2]
+        e3 = c[i + a3] + f3 * m[i + a3]
+        e4 = c[i + a4] + f4 * m[i + a4]
+        e5 = c[i + a5] + f5 * m[i + a5]
+        e6 = c[i + a6] + f6 * m[i + a6]
+        e7 = c[i + a7] + f7 * m[i + a7]
+        e8 = c[i + a8] + f8 * m[i + a8]
+        e9 = c[i + a9] + f9 * m[i + a9]
+        e10 = c[i + a10] + f10 * m[i + a10]
+        bit0 = e1 - e0 > e2 - e1
+        bit1 = e3 - e2 > e4 - e3
+        bit2 = e5 - e4 > e6 - e5
+        bit3 = e7 - e6 > e8 - e7
+        bit4 = e9 - e8 > e10 - e9
+        # 01011 or 10001 or 10010: bit 1 is not bit 0, bit 2 is 0; after 0, bits 3-4 are
+        # 11; after 1, bits 3-4 differ.
+        df_ok = (bit0 != bit1) & (not bit2) & ((bit0 & (bit3 != bit4)) | (
+            (not bit0) & bit3 & bit4))
+        gate[kb + np.uint64(j)] = lit & df_ok
 
 
 @njit(cache=True, error_model="numpy")
-def _gate_codes(m: np.ndarray, start: int, lim: int, oa: int, ob: int,
-                noise: np.ndarray) -> np.ndarray:
+def _gate_codes(m: np.ndarray, c: np.ndarray, start: int, lim: int, oa: int, ob: int,
+                noise: np.ndarray, at: np.ndarray, frac: np.ndarray) -> np.ndarray:
     """The gate of every start in [start, lim) at once (gate[p - start]), the threshold
-    SYNC_LEVEL noise means of the block of sample p + oa."""
+    SYNC_LEVEL noise means of the block of sample p + oa; at, frac: the data chips'
+    edges (_chip_edges)."""
     gate = np.zeros(max(lim - start, 0), np.bool_)
     p = start
     last_b = noise.size - 1
     while p < lim:
         b = (p + oa) // NOISE_BLOCK
         e = lim if b >= last_b else min(lim, (b + 1) * NOISE_BLOCK - oa)
-        _gate_block(m, p, e - p, oa, ob, SYNC_LEVEL * noise[min(b, last_b)], gate, p - start)
+        _gate_block(m, c, p, e - p, oa, ob, SYNC_LEVEL * noise[min(b, last_b)], at, frac,
+                    gate, p - start)
         p = e
     return gate
 
@@ -2156,7 +2194,8 @@ def sync_search(m, c, start, stop, sp, noise, t0_s, rate_hz, crc_table, keys, ti
     fb = (d0 + chip) - ob
     fast = (0 <= start and lim < (1 << 31) and (fa == 0.0 or 1e-6 < fa < 1.0 - 1e-6)
             and ((fa == 0.0 and fb == 0.0) or 1e-6 < fb < 1.0 - 1e-6))
-    gate_own = _gate_codes(m, start, lim, oa, ob, noise) if fast else np.zeros(0, np.bool_)
+    gate_own = (_gate_codes(m, c, start, lim, oa, ob, noise, at, frac) if fast
+                else np.zeros(0, np.bool_))
     gate = borrowed(gate_own)
     while p < lim:
         if fast and not gate[np.uint64(p - start)]:  # most starts: a quick skip (p >= start)
