@@ -190,8 +190,9 @@ def _waited(t0: float) -> str:
 
 def arm_when_ready(link: MavLink, monitor: ReadinessMonitor, *,
                    timeout_s: float = DEFAULT_ARM_TIMEOUT_S,
-                   say: Callable[[str], None] | None = None) -> None:
-    """Arm as soon as the vehicle lets us: retry refused arms with backoff until timeout_s.
+                   say: Callable[[str], None] | None = None, retries: int = 5) -> None:
+    """Arm as soon as the vehicle lets us: retry refused arms with backoff until timeout_s
+    (retries: re-sends of each attempt without an answer).
 
     An attempt goes when the backoff allows, at once when the telemetry turns ready; each
     refusal makes the autopilot state its reason, which progress lines show (every 5 s).
@@ -211,7 +212,7 @@ def arm_when_ready(link: MavLink, monitor: ReadinessMonitor, *,
         was_ready = ready
         if bo.due():
             try:
-                arm(link)
+                arm(link, retries=retries)
                 return
             except CommandError as exc:
                 if exc.result not in ARM_RETRY_RESULTS:
@@ -290,9 +291,11 @@ def restart_mission(link: MavLink, mc: MissionClient) -> int:
     return first
 
 
-def mission_start(link: MavLink, first: int = 0, last: int = 0, *, timeout_s: float = 1.5) -> None:
+def mission_start(link: MavLink, first: int = 0, last: int = 0, *, timeout_s: float = 1.5,
+                  retries: int = 5) -> None:
     """MAV_CMD_MISSION_START (first/last 0 = the whole mission from the current item)."""
-    command_long(link, MAV_CMD_MISSION_START, (first, last), timeout_s=timeout_s)
+    command_long(link, MAV_CMD_MISSION_START, (first, last), timeout_s=timeout_s,
+                 retries=retries)
 
 
 def set_message_interval(link: MavLink, msg_id: int, rate_hz: float, *,
@@ -432,6 +435,7 @@ def fly(
     on_progress: Callable[[MissionProgress], None] | None = None,
     status: Callable[[str], None] | None = None,
     arm_timeout_s: float = DEFAULT_ARM_TIMEOUT_S,
+    command_retries: int = 5,
 ) -> MissionProgress:
     """Upload `items`, arm, switch to the mission mode, start, and follow to the end.
 
@@ -440,6 +444,8 @@ def fly(
     ArduPilot we arm in GUIDED first and then switch to AUTO, as ground stations do; PX4 arms
     in any mode. The mission is set to its first item before AUTO, so a second flight of the
     same mission starts over. A failure after arming while on the ground disarms.
+    command_retries: re-sends of each command (mode, arm, start) without an answer; a
+    lossy radio wants more than the default, as `client` wants more for the mission.
     """
     say = status or (lambda s: None)
     mc = client or MissionClient(link)
@@ -449,20 +455,21 @@ def fly(
         upload_when_ready(mc, items, monitor, verify=verify, timeout_s=arm_timeout_s, say=say)
         if not link.is_px4 and not is_armed(link):
             say("mode GUIDED")
-            set_mode(link, "GUIDED")
+            set_mode(link, "GUIDED", retries=command_retries)
         was_armed = is_armed(link)
         try:
             if not was_armed:
                 say("arming")
-                arm_when_ready(link, monitor, timeout_s=arm_timeout_s, say=say)
+                arm_when_ready(link, monitor, timeout_s=arm_timeout_s, say=say,
+                               retries=command_retries)
                 say("armed")
             if monitor.state.on_ground:  # in the air, a mission goes on where it is
                 restart_mission(link, mc)
             mode = auto_mode_name(link)
             say(f"mode {mode}")
-            set_mode(link, mode)
+            set_mode(link, mode, retries=command_retries)
             say("mission start")
-            mission_start(link)
+            mission_start(link, retries=command_retries)
             last = items[-1].command
             return follow(link, len(items), timeout_s=timeout_s,
                           ends_on_ground=last in (MAV_CMD_NAV_LAND,

@@ -58,7 +58,9 @@ def test_fly_to_completion_through_the_lossy_relay(lossy):
     items = build_mission(zigzag(4), ORIGIN)
     mc = MissionClient(link, timeout_s=0.3, item_timeout_s=0.1, retries=15)
     seen = []
-    prog = commands.fly(link, items, client=mc, timeout_s=120,
+    # 20 % lost each way: a command's round trip fails 36 % of the time, so 6 sends in a row
+    # all fail 0.2 % of the time (more on a loaded machine); 16 make that 1e-7.
+    prog = commands.fly(link, items, client=mc, timeout_s=120, command_retries=15,
                         on_progress=lambda p: seen.append(p.current))
     assert prog.complete
     assert max(s for s in seen if s is not None) == len(items) - 1
