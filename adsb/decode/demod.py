@@ -2084,7 +2084,9 @@ def _gate_block(m: np.ndarray, c: np.ndarray, p0: int, n: int, oa: int, ob: int,
     # gate[k0:k0+n]: bit 0's chips (samples p + oa and p + ob) hold a pulse, and the first
     # five bits, sliced as _sync_df slices them (the same edges, the same arithmetic), are a
     # DF 11, 17 or 18 (01011, 10001, 10010), which some 29 starts in 32 fail. No branch and
-    # unsigned indices, so the loop is vectorised.
+    # unsigned indices, so the loop is vectorised; the eleven edges are read as _edge_at
+    # reads them but from locals (through _chip_pair the loop is not vectorised: the header
+    # search took 4.8 ms a copy of modes1.bin's 2.4 Msps copy instead of 2.7).
     base = np.uint64(p0)
     ua = np.uint64(oa)
     ub = np.uint64(ob)
@@ -2113,11 +2115,8 @@ def _gate_block(m: np.ndarray, c: np.ndarray, p0: int, n: int, oa: int, ob: int,
         bit2 = e5 - e4 > e6 - e5
         bit3 = e7 - e6 > e8 - e7
         bit4 = e9 - e8 > e10 - e9
-        # 01011 or 10001 or 10010: bit 1 is not bit 0, bit 2 is 0; after 0, bits 3-4 are
-        # 11; after 1, bits 3-4 differ.
-        df_ok = (bit0 != bit1) & (not bit2) & ((bit0 & (bit3 != bit4)) | (
-            (not bit0) & bit3 & bit4))
-        gate[kb + np.uint64(j)] = lit & df_ok
+        df = (bit0 << 4) | (bit1 << 3) | (bit2 << 2) | (bit3 << 1) | bit4
+        gate[kb + np.uint64(j)] = lit & ((df == 11) | (df == 17) | (df == 18))
 
 
 @njit(cache=True, error_model="numpy")
